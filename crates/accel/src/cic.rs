@@ -1,0 +1,88 @@
+//! The cell invisibility cache (paper §5.4): one bit per cell, set when a ray finds the cell's eight corners
+//! invisible, so later rays skip it with one bit test.
+
+use crate::{BrickStats, Classification, OpacityTable};
+use brickcast_volume::BRICK_VOXELS;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Words of CIC bits per brick (one bit per cell, 32³ cells).
+const WORDS: usize = BRICK_VOXELS / 32;
+
+/// Per-brick invisibility bits, allocated only for bricks that the current classification calls visible.
+///
+/// # Invariants
+/// A set bit means every sample in the cell has zero opacity under the transfer function of the last
+/// [`Cic::update`]. Bits are only ever set by [`Cic::mark`] (atomic OR) and cleared by `update`.
+#[derive(Debug, Default)]
+pub struct Cic {
+    bricks: Vec<Option<Box<[AtomicU32]>>>,
+}
+
+impl Cic {
+    /// An empty cache for `brick_count` bricks.
+    pub fn new(brick_count: usize) -> Self {
+        Self { bricks: (0..brick_count).map(|_| None).collect() }
+    }
+
+    /// Follows a TF change: allocates bits for newly visible bricks, frees those of invisible bricks, and resets
+    /// only the bricks whose value range meets a value whose visibility changed (`changed`, None = all).
+    /// Returns the number of bricks reset.
+    pub fn update(&mut self, stats: &BrickStats, class: &Classification, changed: Option<&OpacityTable>) -> usize {
+        let mut reset = 0;
+        for (b, slot) in self.bricks.iter_mut().enumerate() {
+            if !class.brick_visible(b) {
+                *slot = None;
+                continue;
+            }
+            match slot {
+                None => *slot = Some((0..WORDS).map(|_| AtomicU32::new(0)).collect()),
+                Some(bits) => {
+                    let r = stats.brick_range(b);
+                    if changed.is_none_or(|c| !c.invisible(r[0], r[1])) {
+                        for w in bits.iter() {
+                            w.store(0, Ordering::Relaxed);
+                        }
+                        reset += 1;
+                    }
+                }
+            }
+        }
+        reset
+    }
+
+    /// Drops every bit (as after a change of classification mode).
+    pub fn clear(&mut self) {
+        for s in &mut self.bricks {
+            *s = None;
+        }
+    }
+
+    /// True when cell `cell` (brick-local linear index, x fastest) of brick `b` is known invisible.
+    #[inline(always)]
+    pub fn is_invisible(&self, b: usize, cell: usize) -> bool {
+        match &self.bricks[b] {
+            Some(bits) => (bits[cell >> 5].load(Ordering::Relaxed) >> (cell & 31)) & 1 != 0,
+            None => false,
+        }
+    }
+
+    /// Records that cell `cell` of brick `b` is invisible.
+    #[inline]
+    pub fn mark(&self, b: usize, cell: usize) {
+        if let Some(bits) = &self.bricks[b] {
+            bits[cell >> 5].fetch_or(1 << (cell & 31), Ordering::Relaxed);
+        }
+    }
+
+    /// Number of cells marked invisible.
+    pub fn marked(&self) -> u64 {
+        self.bricks.iter().flatten().map(|b| b.iter().map(|w| w.load(Ordering::Relaxed).count_ones() as u64).sum::<u64>()).sum()
+    }
+
+    /// Bytes: the bits of allocated bricks plus one slot pointer per brick.
+    pub fn bytes(&self) -> u64 {
+        let slots = self.bricks.len() * std::mem::size_of::<Option<Box<[AtomicU32]>>>();
+        let bits = self.bricks.iter().flatten().count() * WORDS * 4;
+        (slots + bits) as u64
+    }
+}

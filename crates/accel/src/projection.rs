@@ -1,0 +1,234 @@
+//! Template-based software projection of the visible octree nodes into a z-buffer (paper §5.3).
+//!
+//! Under an orthographic view every node of one level has the same footprint up to translation, so the
+//! footprint of one node per level — a *template* — is computed once per view and splatted at each visible
+//! node's projected origin. The footprint is the node's bounding box in screen space, dilated by
+//! [`EPS_PIXELS`], with the depth of its nearest corner: conservative, since a ray that hits a node passes
+//! through its box and enters it no earlier than the nearest corner's depth.
+
+use crate::{Classification, NodeState};
+use crate::stats::node_origin;
+use brickcast_volume::BRICK;
+
+/// Dilation of every footprint, in pixels: absorbs the rounding of template translation.
+pub const EPS_PIXELS: f64 = 1e-3;
+/// Depth margin subtracted from every footprint, in voxels (ray parameter units).
+pub const EPS_DEPTH: f64 = 1e-3;
+
+/// The affine map from voxel coordinates to screen `(u, v, depth)`: `u`, `v` in pixels (pixel centres at
+/// integers), `depth` the ray parameter in voxel units.
+#[derive(Clone, Copy, Debug)]
+pub struct Projection {
+    /// Linear part, rows `u`, `v`, `depth`.
+    pub m: [[f64; 3]; 3],
+    /// Translation.
+    pub c: [f64; 3],
+}
+
+impl Projection {
+    /// Screen coordinates of voxel point `p`.
+    #[inline]
+    pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        let m = &self.m;
+        [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2] + self.c[r])
+    }
+    /// The footprint of an axis-aligned box of edge `edge` voxels, relative to its lowest corner.
+    pub fn template(&self, edge: f64) -> Template {
+        let mut t = Template { u: [f64::INFINITY, f64::NEG_INFINITY], v: [f64::INFINITY, f64::NEG_INFINITY], depth: f64::INFINITY };
+        for c in 0..8 {
+            let p = [(c & 1) as f64 * edge, ((c >> 1) & 1) as f64 * edge, ((c >> 2) & 1) as f64 * edge];
+            let m = &self.m;
+            let s = [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2]);
+            t.u = [t.u[0].min(s[0]), t.u[1].max(s[0])];
+            t.v = [t.v[0].min(s[1]), t.v[1].max(s[1])];
+            t.depth = t.depth.min(s[2]);
+        }
+        t
+    }
+}
+
+/// A footprint relative to the projected lowest corner of a box.
+#[derive(Clone, Copy, Debug)]
+pub struct Template {
+    /// Range of `u` offsets, in pixels.
+    pub u: [f64; 2],
+    /// Range of `v` offsets, in pixels.
+    pub v: [f64; 2],
+    /// Offset of the nearest depth, in voxels.
+    pub depth: f64,
+}
+
+/// A pixel rectangle, inclusive bounds; empty when `x0 > x1` or `y0 > y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    /// First column.
+    pub x0: i32,
+    /// Last column.
+    pub x1: i32,
+    /// First row.
+    pub y0: i32,
+    /// Last row.
+    pub y1: i32,
+}
+
+impl Rect {
+    /// True when the rectangle holds no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.x0 > self.x1 || self.y0 > self.y1
+    }
+    /// True when the two rectangles share a pixel.
+    pub fn overlaps(&self, o: &Rect) -> bool {
+        self.x0 <= o.x1 && o.x0 <= self.x1 && self.y0 <= o.y1 && o.y0 <= self.y1
+    }
+    /// True when pixel `(x, y)` is inside.
+    #[inline]
+    pub fn contains(&self, x: i32, y: i32) -> bool {
+        x >= self.x0 && x <= self.x1 && y >= self.y0 && y <= self.y1
+    }
+}
+
+impl Template {
+    /// Pixels whose centre rays may hit the box whose lowest corner projects to `s`, clipped to the image,
+    /// and the nearest depth.
+    #[inline]
+    pub fn place(&self, s: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
+        let r = Rect {
+            x0: ((s[0] + self.u[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
+            x1: ((s[0] + self.u[1] + EPS_PIXELS).floor().min(width as f64 - 1.0)) as i32,
+            y0: ((s[1] + self.v[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
+            y1: ((s[1] + self.v[1] + EPS_PIXELS).floor().min(height as f64 - 1.0)) as i32,
+        };
+        (r, (s[2] + self.depth - EPS_DEPTH) as f32)
+    }
+}
+
+/// Nearest possibly-visible depth per pixel; `f32::INFINITY` where no visible node projects.
+#[derive(Clone, Debug)]
+pub struct ZBuffer {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Depths, row-major.
+    pub depth: Vec<f32>,
+}
+
+impl ZBuffer {
+    /// A buffer with nothing in it.
+    pub fn new(width: usize, height: usize) -> Self {
+        Self { width, height, depth: vec![f32::INFINITY; width * height] }
+    }
+    fn splat(&mut self, r: Rect, d: f32) {
+        if r.is_empty() {
+            return;
+        }
+        for y in r.y0..=r.y1 {
+            let row = &mut self.depth[y as usize * self.width..(y as usize + 1) * self.width];
+            for z in &mut row[r.x0 as usize..=r.x1 as usize] {
+                if d < *z {
+                    *z = d;
+                }
+            }
+        }
+    }
+}
+
+/// Counts of what a projection splatted.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ProjectionStats {
+    /// Footprints splatted per level (brick-level unused, levels 0, 1, 2).
+    pub splats: [u64; 3],
+}
+
+/// Projects the visible octree nodes of the bricks in `bricks` (linear indices into a volume of
+/// `brick_counts` bricks) into `zbuf`.
+pub fn project(
+    class: &Classification,
+    brick_counts: [usize; 3],
+    bricks: impl Iterator<Item = usize>,
+    proj: &Projection,
+    zbuf: &mut ZBuffer,
+) -> ProjectionStats {
+    let templates = [proj.template(16.0), proj.template(8.0), proj.template(4.0)];
+    let mut stats = ProjectionStats::default();
+    let (w, h) = (zbuf.width, zbuf.height);
+    for b in bricks {
+        if !class.brick_visible(b) {
+            continue;
+        }
+        let bc = [b % brick_counts[0], (b / brick_counts[0]) % brick_counts[1], b / (brick_counts[0] * brick_counts[1])];
+        let base = bc.map(|c| (c * BRICK) as f64);
+        let at = |level: usize, n: usize| {
+            let o = node_origin(level, n);
+            proj.apply([base[0] + o[0] as f64, base[1] + o[1] as f64, base[2] + o[2] as f64])
+        };
+        for i0 in 0..8 {
+            match class.level0(b, i0) {
+                NodeState::Transparent => {}
+                NodeState::Opaque => {
+                    let (r, d) = templates[0].place(at(0, i0), w, h);
+                    zbuf.splat(r, d);
+                    stats.splats[0] += 1;
+                }
+                NodeState::Mixed => {
+                    for i1 in i0 * 8..i0 * 8 + 8 {
+                        let byte = class.level1_byte(b, i1);
+                        if byte == 0xff {
+                            let (r, d) = templates[1].place(at(1, i1), w, h);
+                            zbuf.splat(r, d);
+                            stats.splats[1] += 1;
+                        } else if byte != 0 {
+                            for k in 0..8 {
+                                if byte >> k & 1 == 1 {
+                                    let (r, d) = templates[2].place(at(2, i1 * 8 + k), w, h);
+                                    zbuf.splat(r, d);
+                                    stats.splats[2] += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn skewed() -> Projection {
+        Projection { m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]], c: [300.3, 400.7, 2.0] }
+    }
+
+    #[test]
+    fn template_footprints_contain_direct_projections() {
+        let p = skewed();
+        for level in 0..3 {
+            let edge = (16 >> level) as f64;
+            let t = p.template(edge);
+            for n in 0..[8, 64, 512][level] {
+                let o = node_origin(level, n);
+                let base = [64.0 + o[0] as f64, 32.0 + o[1] as f64, 96.0 + o[2] as f64];
+                let (r, d) = t.place(p.apply(base), 1000, 1000);
+                // Project every corner of this node directly.
+                let mut u = [f64::INFINITY, f64::NEG_INFINITY];
+                let mut v = u;
+                let mut dmin = f64::INFINITY;
+                for c in 0..8 {
+                    let q = [0, 1, 2].map(|i| base[i] + ((c >> i) & 1) as f64 * edge);
+                    let s = p.apply(q);
+                    u = [u[0].min(s[0]), u[1].max(s[0])];
+                    v = [v[0].min(s[1]), v[1].max(s[1])];
+                    dmin = dmin.min(s[2]);
+                }
+                let direct = Rect { x0: u[0].ceil() as i32, x1: u[1].floor() as i32, y0: v[0].ceil() as i32, y1: v[1].floor() as i32 };
+                assert!(r.x0 <= direct.x0 && r.x1 >= direct.x1 && r.y0 <= direct.y0 && r.y1 >= direct.y1, "{r:?} vs {direct:?}");
+                // And not more than one pixel larger on any side.
+                assert!(direct.x0 - r.x0 <= 1 && r.x1 - direct.x1 <= 1);
+                assert!((d as f64) <= dmin && (d as f64) > dmin - 0.01);
+            }
+        }
+    }
+}

@@ -1,0 +1,242 @@
+//! Sample types on disk and their conversion to the volume's `u16` storage.
+
+use crate::{FormatError, ReadOptions};
+use brickcast_volume::{BrickedVolumeBuilder, Mat4, ValueEncoding, Volume};
+use rayon::prelude::*;
+use std::path::Path;
+
+/// A sample type as files store it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleType {
+    /// Unsigned 8-bit.
+    U8,
+    /// Signed 8-bit.
+    I8,
+    /// Unsigned 16-bit.
+    U16,
+    /// Signed 16-bit.
+    I16,
+    /// Unsigned 32-bit.
+    U32,
+    /// Signed 32-bit.
+    I32,
+    /// 32-bit float.
+    F32,
+    /// 64-bit float.
+    F64,
+}
+
+impl SampleType {
+    /// Bytes per sample.
+    pub fn size(self) -> usize {
+        match self {
+            Self::U8 | Self::I8 => 1,
+            Self::U16 | Self::I16 => 2,
+            Self::U32 | Self::I32 | Self::F32 => 4,
+            Self::F64 => 8,
+        }
+    }
+    /// Short name (`u16`, `f32`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::U8 => "u8",
+            Self::I8 => "i8",
+            Self::U16 => "u16",
+            Self::I16 => "i16",
+            Self::U32 => "u32",
+            Self::I32 => "i32",
+            Self::F32 => "f32",
+            Self::F64 => "f64",
+        }
+    }
+    /// Parses a short name as the command line takes it.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "u8" => Self::U8,
+            "i8" => Self::I8,
+            "u16" => Self::U16,
+            "i16" => Self::I16,
+            "u32" => Self::U32,
+            "i32" => Self::I32,
+            "f32" => Self::F32,
+            "f64" => Self::F64,
+            _ => return None,
+        })
+    }
+    fn is_float(self) -> bool {
+        matches!(self, Self::F32 | Self::F64)
+    }
+    /// Reads sample `i` of `bytes` as f64.
+    #[inline]
+    pub fn get(self, bytes: &[u8], i: usize, big_endian: bool) -> f64 {
+        let s = self.size();
+        let b = &bytes[i * s..(i + 1) * s];
+        macro_rules! rd {
+            ($t:ty) => {{
+                let a = b.try_into().expect("slice of sample size");
+                (if big_endian { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+            }};
+        }
+        match self {
+            Self::U8 => b[0] as f64,
+            Self::I8 => b[0] as i8 as f64,
+            Self::U16 => rd!(u16),
+            Self::I16 => rd!(i16),
+            Self::U32 => rd!(u32),
+            Self::I32 => rd!(i32),
+            Self::F32 => rd!(f32),
+            Self::F64 => rd!(f64),
+        }
+    }
+}
+
+/// How raw samples become stored `u16`: `stored = round((raw - offset) * scale)`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct StoragePlan {
+    pub offset: f64,
+    pub scale: f64,
+}
+
+impl StoragePlan {
+    /// Chooses the plan for samples in `[lo, hi]`: integers that fit keep their values (shifted when
+    /// negative); wider ranges and floats are quantized to the full 16 bits.
+    pub fn for_range(sample: SampleType, lo: f64, hi: f64) -> Self {
+        if !sample.is_float() && lo >= 0.0 && hi <= 65535.0 {
+            Self { offset: 0.0, scale: 1.0 }
+        } else if !sample.is_float() && hi - lo <= 65535.0 {
+            Self { offset: lo, scale: 1.0 }
+        } else if hi > lo {
+            Self {
+                offset: lo,
+                scale: 65535.0 / (hi - lo),
+            }
+        } else {
+            Self { offset: lo, scale: 1.0 }
+        }
+    }
+    /// The stored value of a raw sample (NaN maps to 0).
+    #[inline]
+    pub fn store(&self, raw: f64) -> u16 {
+        let v = ((raw - self.offset) * self.scale).round();
+        if v.is_nan() {
+            0
+        } else {
+            v.clamp(0.0, 65535.0) as u16
+        }
+    }
+    /// The encoding of stored values given the file's `value = raw * slope + intercept`.
+    pub fn encoding(&self, slope: f64, intercept: f64) -> ValueEncoding {
+        ValueEncoding {
+            slope: slope / self.scale,
+            intercept: self.offset * slope + intercept,
+        }
+    }
+}
+
+/// Checks `dims` and the sample size against the data length and the limit; returns the byte count needed.
+pub(crate) fn checked_data_len(
+    path: &Path,
+    dims: [usize; 3],
+    sample: SampleType,
+    opts: &ReadOptions,
+) -> Result<usize, FormatError> {
+    let n = dims
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .and_then(|n| n.checked_mul(sample.size()))
+        .ok_or_else(|| FormatError::field(path, "dims", format!("{dims:?} overflows")))?;
+    if dims.contains(&0) {
+        return Err(FormatError::field(path, "dims", format!("{dims:?} has a zero dimension")));
+    }
+    if n as u64 > opts.limit_bytes {
+        return Err(FormatError::field(
+            path,
+            "dims",
+            format!(
+                "{dims:?} of {} needs {n} bytes, over the allocation limit of {} bytes",
+                sample.name(),
+                opts.limit_bytes
+            ),
+        ));
+    }
+    Ok(n)
+}
+
+/// Builds a volume from a dense x-fastest array of samples, choosing the storage plan from the data's range.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn volume_from_samples(
+    path: &Path,
+    bytes: &[u8],
+    sample: SampleType,
+    big_endian: bool,
+    dims: [usize; 3],
+    rescale: [f64; 2],
+    spacing: [f64; 3],
+    world_from_voxel: Mat4,
+    opts: &ReadOptions,
+) -> Result<Volume, FormatError> {
+    let count = dims[0] * dims[1] * dims[2];
+    let needed = count * sample.size();
+    if bytes.len() < needed {
+        return Err(FormatError::Truncated {
+            path: path.to_path_buf(),
+            what: "voxel data".into(),
+            expected: needed as u64,
+            actual: bytes.len() as u64,
+        });
+    }
+    let (lo, hi) = (0..count)
+        .into_par_iter()
+        .with_min_len(1 << 16)
+        .map(|i| sample.get(bytes, i, big_endian))
+        .filter(|v| !v.is_nan())
+        .fold(|| (f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
+        .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |x, y| (x.0.min(y.0), x.1.max(y.1)));
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+    let plan = StoragePlan::for_range(sample, lo, hi);
+    let mut b = BrickedVolumeBuilder::new(dims, opts.limit_bytes).map_err(|e| FormatError::volume(path, e))?;
+    let plane = dims[0] * dims[1];
+    b.fill_slices::<(), _>(|w| {
+        let base = w.z * plane;
+        for (i, v) in w.values.iter_mut().enumerate() {
+            *v = plan.store(sample.get(bytes, base + i, big_endian));
+        }
+        Ok(())
+    })
+    .expect("infallible fill");
+    let spacing = opts.spacing.unwrap_or(spacing);
+    let enc = plan.encoding(rescale[0], rescale[1]);
+    Volume::new(b.finish(), spacing, world_from_voxel, enc).map_err(|e| FormatError::volume(path, e))
+}
+
+/// `world_from_voxel` for axis-aligned LPS geometry with the given spacing and origin.
+pub(crate) fn axis_aligned(spacing: [f64; 3], origin: [f64; 3]) -> Mat4 {
+    Mat4::from_linear_translation(&brickcast_volume::Mat3::diag(spacing), origin)
+}
+
+/// Validates a spacing triple read from a header.
+pub(crate) fn check_spacing(path: &Path, field: &str, s: [f64; 3]) -> Result<[f64; 3], FormatError> {
+    if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+        return Err(FormatError::field(path, field, format!("spacing {s:?} must be finite and > 0")));
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plans_keep_integers_and_quantize_floats() {
+        let p = StoragePlan::for_range(SampleType::I16, -1500.0, 2121.0);
+        assert_eq!(p.store(-1500.0), 0);
+        assert_eq!(p.encoding(1.0, 0.0).to_value(p.store(2121.0) as f64), 2121.0);
+        let p = StoragePlan::for_range(SampleType::U16, 0.0, 2979.0);
+        assert_eq!(p.store(2979.0), 2979);
+        let p = StoragePlan::for_range(SampleType::F32, -1.0, 1.0);
+        assert_eq!(p.store(1.0), 65535);
+        assert_eq!(p.store(f64::NAN), 0);
+        let e = p.encoding(1.0, 0.0);
+        assert!((e.to_value(65535.0) - 1.0).abs() < 1e-9);
+    }
+}
