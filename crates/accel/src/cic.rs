@@ -21,13 +21,20 @@ pub struct Cic {
 impl Cic {
     /// An empty cache for `brick_count` bricks.
     pub fn new(brick_count: usize) -> Self {
-        Self { bricks: (0..brick_count).map(|_| None).collect() }
+        Self {
+            bricks: (0..brick_count).map(|_| None).collect(),
+        }
     }
 
     /// Follows a TF change: allocates bits for newly visible bricks, frees those of invisible bricks, and resets
     /// only the bricks whose value range meets a value whose visibility changed (`changed`, None = all).
     /// Returns the number of bricks reset.
-    pub fn update(&mut self, stats: &BrickStats, class: &Classification, changed: Option<&OpacityTable>) -> usize {
+    pub fn update(
+        &mut self,
+        stats: &BrickStats,
+        class: &Classification,
+        changed: Option<&OpacityTable>,
+    ) -> usize {
         let mut reset = 0;
         for (b, slot) in self.bricks.iter_mut().enumerate() {
             if !class.brick_visible(b) {
@@ -76,7 +83,15 @@ impl Cic {
 
     /// Number of cells marked invisible.
     pub fn marked(&self) -> u64 {
-        self.bricks.iter().flatten().map(|b| b.iter().map(|w| w.load(Ordering::Relaxed).count_ones() as u64).sum::<u64>()).sum()
+        self.bricks
+            .iter()
+            .flatten()
+            .map(|b| {
+                b.iter()
+                    .map(|w| w.load(Ordering::Relaxed).count_ones() as u64)
+                    .sum::<u64>()
+            })
+            .sum()
     }
 
     /// Bytes: the bits of allocated bricks plus one slot pointer per brick.

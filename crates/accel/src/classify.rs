@@ -21,7 +21,10 @@ impl OpacityTable {
     pub fn new(lo: u16, alpha: &[f32], bin: impl Fn(u16) -> usize) -> Self {
         assert!(!alpha.is_empty(), "opacity table needs at least one entry");
         let hi = lo as usize + alpha.len() - 1;
-        assert!(hi <= u16::MAX as usize, "opacity table beyond the u16 range");
+        assert!(
+            hi <= u16::MAX as usize,
+            "opacity table beyond the u16 range"
+        );
         let mut prefix = Vec::with_capacity(alpha.len() + 1);
         let mut count = 0u32;
         let mut bins = 0u32;
@@ -33,7 +36,12 @@ impl OpacityTable {
             }
             prefix.push(count);
         }
-        Self { lo, hi: hi as u16, prefix, bins }
+        Self {
+            lo,
+            hi: hi as u16,
+            prefix,
+            bins,
+        }
     }
     /// True when every stored value in `[a, b]` has zero opacity (values outside the table count as invisible).
     #[inline(always)]
@@ -55,7 +63,15 @@ impl OpacityTable {
         let lo = self.lo.min(other.lo);
         let hi = self.hi.max(other.hi);
         let vis = |t: &OpacityTable, v: u16| !t.invisible(v, v);
-        let diff: Vec<f32> = (lo..=hi).map(|v| if vis(self, v) != vis(other, v) { 1.0 } else { 0.0 }).collect();
+        let diff: Vec<f32> = (lo..=hi)
+            .map(|v| {
+                if vis(self, v) != vis(other, v) {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         OpacityTable::new(lo, &diff, |_| 0)
     }
 }
@@ -101,7 +117,8 @@ impl Classification {
             .into_par_iter()
             .map(|b| {
                 let r = stats.brick_range(b);
-                let brick_invisible = table.invisible(r[0], r[1]) || (mode == ClassifyMode::Pre && stats.qbh(b) & bins == 0);
+                let brick_invisible = table.invisible(r[0], r[1])
+                    || (mode == ClassifyMode::Pre && stats.qbh(b) & bins == 0);
                 let mut l2 = [0u64; 8];
                 let mut l0 = 0u16;
                 if brick_invisible {
@@ -176,13 +193,23 @@ mod tests {
     use brickcast_testing::volume_from_fn;
 
     fn ramp_table(lo: u16, hi: u16, from: u16) -> OpacityTable {
-        let alpha: Vec<f32> = (lo..=hi).map(|v| if v >= from { 0.5 } else { 0.0 }).collect();
+        let alpha: Vec<f32> = (lo..=hi)
+            .map(|v| if v >= from { 0.5 } else { 0.0 })
+            .collect();
         OpacityTable::new(lo, &alpha, |_| 0)
     }
 
     #[test]
     fn range_test_matches_brute_force() {
-        let alpha: Vec<f32> = (0..300).map(|v| if (100..120).contains(&v) || v == 250 { 0.1 } else { 0.0 }).collect();
+        let alpha: Vec<f32> = (0..300)
+            .map(|v| {
+                if (100..120).contains(&v) || v == 250 {
+                    0.1
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let t = OpacityTable::new(10, &alpha, |_| 0);
         for a in 0..330u16 {
             for b in a..330u16 {
@@ -195,7 +222,13 @@ mod tests {
     #[test]
     fn classification_is_conservative_and_exact_for_ranges() {
         let dims = [64, 40, 50];
-        let v = volume_from_fn(dims, |x, y, z| if (x - 30.0).powi(2) + (y - 20.0).powi(2) + (z - 25.0).powi(2) < 100.0 { 2000.0 } else { 100.0 + x });
+        let v = volume_from_fn(dims, |x, y, z| {
+            if (x - 30.0).powi(2) + (y - 20.0).powi(2) + (z - 25.0).powi(2) < 100.0 {
+                2000.0
+            } else {
+                100.0 + x
+            }
+        });
         let s = BrickStats::build(v.bricks());
         let (lo, hi) = s.stored_range();
         let t = ramp_table(lo, hi, 1000);
@@ -217,7 +250,10 @@ mod tests {
                 }
                 assert_eq!(c.node_visible(b, n), any, "brick {b} node {n}");
                 any_brick |= any;
-                assert_eq!(c.level1_byte(b, n / 8) != 0, (0..8).any(|k| c.node_visible(b, n / 8 * 8 + k)));
+                assert_eq!(
+                    c.level1_byte(b, n / 8) != 0,
+                    (0..8).any(|k| c.node_visible(b, n / 8 * 8 + k))
+                );
             }
             assert_eq!(c.brick_visible(b), any_brick);
         }
@@ -229,7 +265,9 @@ mod tests {
         let v = volume_from_fn([32, 32, 32], |x, _, _| if x < 16.0 { 0.0 } else { 4000.0 });
         let s = BrickStats::build(v.bricks());
         let (lo, hi) = s.stored_range();
-        let alpha: Vec<f32> = (lo..=hi).map(|v| if (1900..2100).contains(&v) { 1.0 } else { 0.0 }).collect();
+        let alpha: Vec<f32> = (lo..=hi)
+            .map(|v| if (1900..2100).contains(&v) { 1.0 } else { 0.0 })
+            .collect();
         let t = OpacityTable::new(lo, &alpha, |v| s.bin(v));
         assert!(Classification::new(&s, &t, ClassifyMode::Post).brick_visible(0));
         assert!(!Classification::new(&s, &t, ClassifyMode::Pre).brick_visible(0));

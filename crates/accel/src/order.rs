@@ -14,7 +14,11 @@ pub fn front_to_back(counts: [usize; 3], dir: [f64; 3]) -> impl Iterator<Item = 
     (0..nz).flat_map(move |zi| {
         (0..ny).flat_map(move |yi| {
             (0..nx).map(move |xi| {
-                let (x, y, z) = (walk(xi, nx, flip[0]), walk(yi, ny, flip[1]), walk(zi, nz, flip[2]));
+                let (x, y, z) = (
+                    walk(xi, nx, flip[0]),
+                    walk(yi, ny, flip[1]),
+                    walk(zi, nz, flip[2]),
+                );
                 (z * ny + y) * nx + x
             })
         })
@@ -34,7 +38,13 @@ mod tests {
     fn octant_orders_are_visibility_orders() {
         let counts = [4, 3, 5];
         for oct in 0..8 {
-            let dir = [0, 1, 2].map(|i| if oct >> i & 1 == 1 { -0.3 - i as f64 * 0.1 } else { 0.2 + i as f64 * 0.1 });
+            let dir = [0, 1, 2].map(|i| {
+                if oct >> i & 1 == 1 {
+                    -0.3 - i as f64 * 0.1
+                } else {
+                    0.2 + i as f64 * 0.1
+                }
+            });
             assert_eq!(octant(dir), oct);
             let order: Vec<usize> = front_to_back(counts, dir).collect();
             let mut rank = vec![usize::MAX; 60];

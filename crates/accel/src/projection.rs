@@ -6,8 +6,8 @@
 //! [`EPS_PIXELS`], with the depth of its nearest corner: conservative, since a ray that hits a node passes
 //! through its box and enters it no earlier than the nearest corner's depth.
 
-use crate::{Classification, NodeState};
 use crate::stats::node_origin;
+use crate::{Classification, NodeState};
 use brickcast_volume::BRICK;
 
 /// Dilation of every footprint, in pixels: absorbs the rounding of template translation.
@@ -34,9 +34,17 @@ impl Projection {
     }
     /// The footprint of an axis-aligned box of edge `edge` voxels, relative to its lowest corner.
     pub fn template(&self, edge: f64) -> Template {
-        let mut t = Template { u: [f64::INFINITY, f64::NEG_INFINITY], v: [f64::INFINITY, f64::NEG_INFINITY], depth: f64::INFINITY };
+        let mut t = Template {
+            u: [f64::INFINITY, f64::NEG_INFINITY],
+            v: [f64::INFINITY, f64::NEG_INFINITY],
+            depth: f64::INFINITY,
+        };
         for c in 0..8 {
-            let p = [(c & 1) as f64 * edge, ((c >> 1) & 1) as f64 * edge, ((c >> 2) & 1) as f64 * edge];
+            let p = [
+                (c & 1) as f64 * edge,
+                ((c >> 1) & 1) as f64 * edge,
+                ((c >> 2) & 1) as f64 * edge,
+            ];
             let m = &self.m;
             let s = [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2]);
             t.u = [t.u[0].min(s[0]), t.u[1].max(s[0])];
@@ -94,9 +102,13 @@ impl Template {
     pub fn place(&self, s: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
         let r = Rect {
             x0: ((s[0] + self.u[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
-            x1: ((s[0] + self.u[1] + EPS_PIXELS).floor().min(width as f64 - 1.0)) as i32,
+            x1: ((s[0] + self.u[1] + EPS_PIXELS)
+                .floor()
+                .min(width as f64 - 1.0)) as i32,
             y0: ((s[1] + self.v[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
-            y1: ((s[1] + self.v[1] + EPS_PIXELS).floor().min(height as f64 - 1.0)) as i32,
+            y1: ((s[1] + self.v[1] + EPS_PIXELS)
+                .floor()
+                .min(height as f64 - 1.0)) as i32,
         };
         (r, (s[2] + self.depth - EPS_DEPTH) as f32)
     }
@@ -116,7 +128,11 @@ pub struct ZBuffer {
 impl ZBuffer {
     /// A buffer with nothing in it.
     pub fn new(width: usize, height: usize) -> Self {
-        Self { width, height, depth: vec![f32::INFINITY; width * height] }
+        Self {
+            width,
+            height,
+            depth: vec![f32::INFINITY; width * height],
+        }
     }
     fn splat(&mut self, r: Rect, d: f32) {
         if r.is_empty() {
@@ -156,11 +172,19 @@ pub fn project(
         if !class.brick_visible(b) {
             continue;
         }
-        let bc = [b % brick_counts[0], (b / brick_counts[0]) % brick_counts[1], b / (brick_counts[0] * brick_counts[1])];
+        let bc = [
+            b % brick_counts[0],
+            (b / brick_counts[0]) % brick_counts[1],
+            b / (brick_counts[0] * brick_counts[1]),
+        ];
         let base = bc.map(|c| (c * BRICK) as f64);
         let at = |level: usize, n: usize| {
             let o = node_origin(level, n);
-            proj.apply([base[0] + o[0] as f64, base[1] + o[1] as f64, base[2] + o[2] as f64])
+            proj.apply([
+                base[0] + o[0] as f64,
+                base[1] + o[1] as f64,
+                base[2] + o[2] as f64,
+            ])
         };
         for i0 in 0..8 {
             match class.level0(b, i0) {
@@ -199,7 +223,10 @@ mod tests {
     use super::*;
 
     fn skewed() -> Projection {
-        Projection { m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]], c: [300.3, 400.7, 2.0] }
+        Projection {
+            m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]],
+            c: [300.3, 400.7, 2.0],
+        }
     }
 
     #[test]
@@ -223,8 +250,19 @@ mod tests {
                     v = [v[0].min(s[1]), v[1].max(s[1])];
                     dmin = dmin.min(s[2]);
                 }
-                let direct = Rect { x0: u[0].ceil() as i32, x1: u[1].floor() as i32, y0: v[0].ceil() as i32, y1: v[1].floor() as i32 };
-                assert!(r.x0 <= direct.x0 && r.x1 >= direct.x1 && r.y0 <= direct.y0 && r.y1 >= direct.y1, "{r:?} vs {direct:?}");
+                let direct = Rect {
+                    x0: u[0].ceil() as i32,
+                    x1: u[1].floor() as i32,
+                    y0: v[0].ceil() as i32,
+                    y1: v[1].floor() as i32,
+                };
+                assert!(
+                    r.x0 <= direct.x0
+                        && r.x1 >= direct.x1
+                        && r.y0 <= direct.y0
+                        && r.y1 >= direct.y1,
+                    "{r:?} vs {direct:?}"
+                );
                 // And not more than one pixel larger on any side.
                 assert!(direct.x0 - r.x0 <= 1 && r.x1 - direct.x1 <= 1);
                 assert!((d as f64) <= dmin && (d as f64) > dmin - 0.01);

@@ -110,7 +110,12 @@ impl BrickStats {
             minmax.extend_from_slice(&mm);
             qbh.push(q);
         }
-        Self { minmax, qbh, stored_lo: lo, stored_hi: hi }
+        Self {
+            minmax,
+            qbh,
+            stored_lo: lo,
+            stored_hi: hi,
+        }
     }
 
     /// Number of bricks.
@@ -182,7 +187,9 @@ mod tests {
     #[test]
     fn octree_and_qbh_match_brute_force() {
         let dims = [45, 70, 33];
-        let v = volume_from_fn(dims, |x, y, z| ((x * 37.0 + y * 11.0 + z * z * 3.0) % 4000.0) + if x > 40.0 { 3000.0 } else { 0.0 });
+        let v = volume_from_fn(dims, |x, y, z| {
+            ((x * 37.0 + y * 11.0 + z * z * 3.0) % 4000.0) + if x > 40.0 { 3000.0 } else { 0.0 }
+        });
         let bv = v.bricks();
         let s = BrickStats::build(bv);
         let (lo, hi) = bv.stored_range();
@@ -196,13 +203,18 @@ mod tests {
                     for z in 0..=edge {
                         for y in 0..=edge {
                             for x in 0..=edge {
-                                let p = [0, 1, 2].map(|i| (bc[i] * 32 + o[i] + [x, y, z][i]) as i64);
+                                let p =
+                                    [0, 1, 2].map(|i| (bc[i] * 32 + o[i] + [x, y, z][i]) as i64);
                                 let val = bv.voxel_clamped(p[0], p[1], p[2]);
                                 r = [r[0].min(val), r[1].max(val)];
                             }
                         }
                     }
-                    assert_eq!(s.node_range(b, level, n), r, "brick {b} level {level} node {n}");
+                    assert_eq!(
+                        s.node_range(b, level, n),
+                        r,
+                        "brick {b} level {level} node {n}"
+                    );
                 }
             }
             let mut q = 0u32;
@@ -210,7 +222,11 @@ mod tests {
             for z in 0..=32 {
                 for y in 0..=32 {
                     for x in 0..=32 {
-                        let val = bv.voxel_clamped((bc[0] * 32 + x) as i64, (bc[1] * 32 + y) as i64, (bc[2] * 32 + z) as i64);
+                        let val = bv.voxel_clamped(
+                            (bc[0] * 32 + x) as i64,
+                            (bc[1] * 32 + y) as i64,
+                            (bc[2] * 32 + z) as i64,
+                        );
                         q |= 1 << qbh_bin(val, lo, hi);
                         r = [r[0].min(val), r[1].max(val)];
                     }

@@ -1,1 +1,301 @@
-fn main() {}
+//! `brickcast`: a thin command line over the brickcast libraries.
+#![deny(unsafe_code)]
+
+mod bench;
+mod input;
+mod png_out;
+
+use anyhow::{bail, Context, Result};
+use brickcast_accel::ClassifyMode;
+use brickcast_render::{
+    Camera, GradientCache, GradientFilter, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// CPU volume rendering of large medical scans (Grimm et al.'s bricked ray caster).
+#[derive(Parser)]
+#[command(name = "brickcast", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scan to a PNG.
+    Render(RenderArgs),
+    /// Describe a scan: format, geometry, values, bricks and acceleration memory.
+    Info(InfoArgs),
+    /// Reproduce the paper's experiments on a scan.
+    Bench(bench::BenchArgs),
+}
+
+#[derive(Args, Clone)]
+pub(crate) struct InfoArgs {
+    #[command(flatten)]
+    input: input::InputArgs,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Copy, Clone, ValueEnum)]
+pub(crate) enum SkipArg {
+    None,
+    Bricks,
+    Octree,
+    All,
+}
+#[derive(Copy, Clone, ValueEnum)]
+pub(crate) enum CacheArg {
+    None,
+    Cell,
+    Brick,
+}
+#[derive(Copy, Clone, ValueEnum)]
+pub(crate) enum GradArg {
+    Central,
+    Sobel,
+    Neumann,
+}
+#[derive(Copy, Clone, ValueEnum)]
+pub(crate) enum ClassArg {
+    Post,
+    Pre,
+}
+
+/// Options shared by `render` and `bench`.
+#[derive(Args, Clone)]
+pub(crate) struct ViewArgs {
+    /// Image size, WxH pixels.
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (usize, usize),
+    /// Transfer function: a preset (ct-bone, ct-soft-tissue, ct-vessels, mr-default) or a JSON file.
+    #[arg(long, default_value = "ct-bone")]
+    pub tf: String,
+    /// Object sample distance, voxels.
+    #[arg(long, default_value_t = 0.5)]
+    pub step: f32,
+    /// Gradient filter.
+    #[arg(long, value_enum, default_value = "neumann")]
+    pub gradient: GradArg,
+    /// Turn shading off.
+    #[arg(long)]
+    pub no_shading: bool,
+    /// Classification order.
+    #[arg(long, value_enum, default_value = "post")]
+    pub classification: ClassArg,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    input: input::InputArgs,
+    /// Output PNG.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[command(flatten)]
+    view: ViewArgs,
+    /// Camera azimuth about the superior axis, degrees (90 = from the patient's left).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    azimuth: f64,
+    /// Camera elevation, degrees (positive looks down).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    elevation: f64,
+    /// Camera roll about the view direction, degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    roll: f64,
+    /// Zoom: pixels per voxel, or `fit`.
+    #[arg(long, default_value = "fit", value_parser = parse_zoom)]
+    zoom: Zoom,
+    /// Transparent-region skipping: none, bricks (TBR), octree (TBR+OPR), all (TBR+OPR+CIC).
+    #[arg(long, value_enum, default_value = "all")]
+    skip: SkipArg,
+    /// Gradient caching.
+    #[arg(long, value_enum, default_value = "brick")]
+    gradient_cache: CacheArg,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Early ray termination threshold on accumulated opacity.
+    #[arg(long, default_value_t = 0.99)]
+    ert: f32,
+    /// Use the plain reference renderer (one thread, nothing skipped or cached).
+    #[arg(long)]
+    reference: bool,
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("`{s}` is not WxH"))?;
+    let p = |v: &str| {
+        v.parse::<usize>()
+            .ok()
+            .filter(|v| (1..=16384).contains(v))
+            .ok_or_else(|| format!("`{v}` is not a size in 1..=16384"))
+    };
+    Ok((p(w)?, p(h)?))
+}
+
+fn parse_zoom(s: &str) -> Result<Zoom, String> {
+    if s == "fit" {
+        return Ok(Zoom::Fit);
+    }
+    s.parse::<f64>()
+        .ok()
+        .filter(|z| *z > 0.0 && z.is_finite() && *z <= 1000.0)
+        .map(Zoom::Factor)
+        .ok_or_else(|| format!("`{s}` is neither `fit` nor a zoom factor in (0, 1000]"))
+}
+
+impl ViewArgs {
+    pub(crate) fn transfer_function(&self) -> Result<TransferFunction> {
+        if brickcast_render::tf::PRESETS.contains(&self.tf.as_str()) {
+            return Ok(TransferFunction::preset(&self.tf)?);
+        }
+        let path = PathBuf::from(&self.tf);
+        if !path.exists() {
+            bail!(
+                "`{}` is neither a preset ({}) nor a file",
+                self.tf,
+                brickcast_render::tf::PRESETS.join(", ")
+            );
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        TransferFunction::from_json(&text).with_context(|| format!("in {}", path.display()))
+    }
+    pub(crate) fn mode(&self) -> ClassifyMode {
+        match self.classification {
+            ClassArg::Post => ClassifyMode::Post,
+            ClassArg::Pre => ClassifyMode::Pre,
+        }
+    }
+    pub(crate) fn filter(&self) -> GradientFilter {
+        match self.gradient {
+            GradArg::Central => GradientFilter::Central,
+            GradArg::Sobel => GradientFilter::Sobel,
+            GradArg::Neumann => GradientFilter::Neumann,
+        }
+    }
+    pub(crate) fn check(&self) -> Result<()> {
+        if !(self.step.is_finite() && self.step >= 0.01 && self.step <= 16.0) {
+            bail!("--step {} must be in [0.01, 16] voxels", self.step);
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn skip_of(s: SkipArg) -> Skip {
+    match s {
+        SkipArg::None => Skip::None,
+        SkipArg::Bricks => Skip::Bricks,
+        SkipArg::Octree => Skip::Octree,
+        SkipArg::All => Skip::All,
+    }
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    a.view.check()?;
+    if !(a.ert > 0.0 && a.ert <= 1.0) {
+        bail!("--ert {} must be in (0, 1]", a.ert);
+    }
+    let tf = a.view.transfer_function()?;
+    let (vol, _) = a.input.load()?;
+    let mut r = Renderer::new(&vol);
+    r.prepare(&tf, a.view.step, a.view.mode());
+    let (w, h) = a.view.size;
+    let camera = Camera {
+        width: w,
+        height: h,
+        azimuth: a.azimuth,
+        elevation: a.elevation,
+        roll: a.roll,
+        zoom: a.zoom,
+        pan: [0.0; 2],
+    };
+    let opts = RenderOptions {
+        gradient: a.view.filter(),
+        shading: !a.view.no_shading,
+        skip: skip_of(a.skip),
+        gradient_cache: match a.gradient_cache {
+            CacheArg::None => GradientCache::None,
+            CacheArg::Cell => GradientCache::Cell,
+            CacheArg::Brick => GradientCache::Brick,
+        },
+        threads: a.threads,
+        ert: a.ert,
+        reference: a.reference,
+        ..Default::default()
+    };
+    let frame = r.render(&camera, &opts);
+    png_out::write(&a.output, &frame.image)?;
+    if std::env::var_os("BRICKCAST_COUNTERS").is_some() {
+        eprintln!("{:#?}", frame.counters);
+    }
+    let c = frame.counters;
+    eprintln!(
+        "wrote {} ({}x{}, zoom {:.3} px/voxel): pre-render {:.1} ms, render {:.1} ms, {} samples, {} visible",
+        a.output.display(),
+        w,
+        h,
+        frame.zoom,
+        c.prerender_s * 1e3,
+        c.render_s * 1e3,
+        c.samples_taken,
+        c.samples_visible
+    );
+    Ok(())
+}
+
+fn info(a: InfoArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    let (vol, report) = a.input.load()?;
+    let load_s = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let mut r = Renderer::new(&vol);
+    let preprocess_s = t.elapsed().as_secs_f64();
+    // Acceleration bytes are reported at their worst case: every brick visible (a TF that shows everything).
+    let all = TransferFunction {
+        name: "all".into(),
+        units: brickcast_render::tf::Units::Fraction,
+        opacity: vec![[0.0, 1.0]],
+        color: vec![[0.0, 1.0, 1.0, 1.0]],
+        shading: Default::default(),
+    };
+    r.prepare(&all, 1.0, ClassifyMode::Post);
+    let accel = r.accel_bytes();
+    let out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        input::print_info(&out);
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let res = match cli.command {
+        Command::Render(a) => render(a),
+        Command::Info(a) => info(a),
+        Command::Bench(a) => bench::run(a),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("brickcast: error: {e:#}");
+            // 2: the input could not be read; 1: anything else.
+            if e.chain()
+                .any(|c| c.downcast_ref::<brickcast_formats::FormatError>().is_some())
+            {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}

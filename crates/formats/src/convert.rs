@@ -74,7 +74,11 @@ impl SampleType {
         macro_rules! rd {
             ($t:ty) => {{
                 let a = b.try_into().expect("slice of sample size");
-                (if big_endian { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+                (if big_endian {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }) as f64
             }};
         }
         match self {
@@ -102,16 +106,25 @@ impl StoragePlan {
     /// negative); wider ranges and floats are quantized to the full 16 bits.
     pub fn for_range(sample: SampleType, lo: f64, hi: f64) -> Self {
         if !sample.is_float() && lo >= 0.0 && hi <= 65535.0 {
-            Self { offset: 0.0, scale: 1.0 }
+            Self {
+                offset: 0.0,
+                scale: 1.0,
+            }
         } else if !sample.is_float() && hi - lo <= 65535.0 {
-            Self { offset: lo, scale: 1.0 }
+            Self {
+                offset: lo,
+                scale: 1.0,
+            }
         } else if hi > lo {
             Self {
                 offset: lo,
                 scale: 65535.0 / (hi - lo),
             }
         } else {
-            Self { offset: lo, scale: 1.0 }
+            Self {
+                offset: lo,
+                scale: 1.0,
+            }
         }
     }
     /// The stored value of a raw sample (NaN maps to 0).
@@ -146,7 +159,11 @@ pub(crate) fn checked_data_len(
         .and_then(|n| n.checked_mul(sample.size()))
         .ok_or_else(|| FormatError::field(path, "dims", format!("{dims:?} overflows")))?;
     if dims.contains(&0) {
-        return Err(FormatError::field(path, "dims", format!("{dims:?} has a zero dimension")));
+        return Err(FormatError::field(
+            path,
+            "dims",
+            format!("{dims:?} has a zero dimension"),
+        ));
     }
     if n as u64 > opts.limit_bytes {
         return Err(FormatError::field(
@@ -190,11 +207,22 @@ pub(crate) fn volume_from_samples(
         .with_min_len(1 << 16)
         .map(|i| sample.get(bytes, i, big_endian))
         .filter(|v| !v.is_nan())
-        .fold(|| (f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
-        .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |x, y| (x.0.min(y.0), x.1.max(y.1)));
-    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 0.0) };
+        .fold(
+            || (f64::INFINITY, f64::NEG_INFINITY),
+            |(a, b), v| (a.min(v), b.max(v)),
+        )
+        .reduce(
+            || (f64::INFINITY, f64::NEG_INFINITY),
+            |x, y| (x.0.min(y.0), x.1.max(y.1)),
+        );
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+        (lo, hi)
+    } else {
+        (0.0, 0.0)
+    };
     let plan = StoragePlan::for_range(sample, lo, hi);
-    let mut b = BrickedVolumeBuilder::new(dims, opts.limit_bytes).map_err(|e| FormatError::volume(path, e))?;
+    let mut b = BrickedVolumeBuilder::new(dims, opts.limit_bytes)
+        .map_err(|e| FormatError::volume(path, e))?;
     let plane = dims[0] * dims[1];
     b.fill_slices::<(), _>(|w| {
         let base = w.z * plane;
@@ -206,7 +234,8 @@ pub(crate) fn volume_from_samples(
     .expect("infallible fill");
     let spacing = opts.spacing.unwrap_or(spacing);
     let enc = plan.encoding(rescale[0], rescale[1]);
-    Volume::new(b.finish(), spacing, world_from_voxel, enc).map_err(|e| FormatError::volume(path, e))
+    Volume::new(b.finish(), spacing, world_from_voxel, enc)
+        .map_err(|e| FormatError::volume(path, e))
 }
 
 /// `world_from_voxel` for axis-aligned LPS geometry with the given spacing and origin.
@@ -215,9 +244,17 @@ pub(crate) fn axis_aligned(spacing: [f64; 3], origin: [f64; 3]) -> Mat4 {
 }
 
 /// Validates a spacing triple read from a header.
-pub(crate) fn check_spacing(path: &Path, field: &str, s: [f64; 3]) -> Result<[f64; 3], FormatError> {
+pub(crate) fn check_spacing(
+    path: &Path,
+    field: &str,
+    s: [f64; 3],
+) -> Result<[f64; 3], FormatError> {
     if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
-        return Err(FormatError::field(path, field, format!("spacing {s:?} must be finite and > 0")));
+        return Err(FormatError::field(
+            path,
+            field,
+            format!("spacing {s:?} must be finite and > 0"),
+        ));
     }
     Ok(s)
 }
@@ -230,7 +267,10 @@ mod tests {
     fn plans_keep_integers_and_quantize_floats() {
         let p = StoragePlan::for_range(SampleType::I16, -1500.0, 2121.0);
         assert_eq!(p.store(-1500.0), 0);
-        assert_eq!(p.encoding(1.0, 0.0).to_value(p.store(2121.0) as f64), 2121.0);
+        assert_eq!(
+            p.encoding(1.0, 0.0).to_value(p.store(2121.0) as f64),
+            2121.0
+        );
         let p = StoragePlan::for_range(SampleType::U16, 0.0, 2979.0);
         assert_eq!(p.store(2979.0), 2979);
         let p = StoragePlan::for_range(SampleType::F32, -1.0, 1.0);

@@ -52,17 +52,28 @@ struct SliceHeader {
 }
 
 fn trim(s: &str) -> String {
-    s.trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string()
+    s.trim_matches(|c: char| c == '\0' || c.is_whitespace())
+        .to_string()
 }
 
 fn get_str(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
-    obj.element_opt(tag).ok().flatten().and_then(|e| e.to_str().ok()).map(|s| trim(&s))
+    obj.element_opt(tag)
+        .ok()
+        .flatten()
+        .and_then(|e| e.to_str().ok())
+        .map(|s| trim(&s))
 }
 fn get_f64s(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<Vec<f64>> {
-    obj.element_opt(tag).ok().flatten().and_then(|e| e.to_multi_float64().ok())
+    obj.element_opt(tag)
+        .ok()
+        .flatten()
+        .and_then(|e| e.to_multi_float64().ok())
 }
 fn get_u16(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<u16> {
-    obj.element_opt(tag).ok().flatten().and_then(|e| e.to_int::<u16>().ok())
+    obj.element_opt(tag)
+        .ok()
+        .flatten()
+        .and_then(|e| e.to_int::<u16>().ok())
 }
 
 fn tag_name(tag: dicom_core::Tag) -> String {
@@ -71,7 +82,11 @@ fn tag_name(tag: dicom_core::Tag) -> String {
 
 fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, String> {
     let opts = OpenFileOptions::new();
-    let opts = if header_only { opts.read_until(tags::PIXEL_DATA) } else { opts };
+    let opts = if header_only {
+        opts.read_until(tags::PIXEL_DATA)
+    } else {
+        opts
+    };
     // A malformed file must never take the process down: a parser panic becomes "not readable".
     let r = std::panic::catch_unwind(|| opts.open_file(path));
     match r {
@@ -103,19 +118,28 @@ fn read_header(path: &Path) -> Result<SliceHeader, String> {
     }
     if let Some(frames) = get_str(&obj, tags::NUMBER_OF_FRAMES) {
         if frames.parse::<u32>().unwrap_or(1) > 1 {
-            return Err(format!("multi-frame image ({frames} frames) is not supported"));
+            return Err(format!(
+                "multi-frame image ({frames} frames) is not supported"
+            ));
         }
     }
-    let bits_allocated = get_u16(&obj, tags::BITS_ALLOCATED).ok_or("no BitsAllocated (0028,0100)")?;
+    let bits_allocated =
+        get_u16(&obj, tags::BITS_ALLOCATED).ok_or("no BitsAllocated (0028,0100)")?;
     if bits_allocated != 8 && bits_allocated != 16 {
-        return Err(format!("BitsAllocated {bits_allocated} is not supported (8 or 16)"));
+        return Err(format!(
+            "BitsAllocated {bits_allocated} is not supported (8 or 16)"
+        ));
     }
     let bits_stored = get_u16(&obj, tags::BITS_STORED).unwrap_or(bits_allocated);
     if bits_stored == 0 || bits_stored > bits_allocated {
-        return Err(format!("BitsStored {bits_stored} does not fit BitsAllocated {bits_allocated}"));
+        return Err(format!(
+            "BitsStored {bits_stored} does not fit BitsAllocated {bits_allocated}"
+        ));
     }
-    let ipp = get_f64s(&obj, tags::IMAGE_POSITION_PATIENT).ok_or("no ImagePositionPatient (0020,0032): not a slice of a volume")?;
-    let iop = get_f64s(&obj, tags::IMAGE_ORIENTATION_PATIENT).ok_or("no ImageOrientationPatient (0020,0037): not a slice of a volume")?;
+    let ipp = get_f64s(&obj, tags::IMAGE_POSITION_PATIENT)
+        .ok_or("no ImagePositionPatient (0020,0032): not a slice of a volume")?;
+    let iop = get_f64s(&obj, tags::IMAGE_ORIENTATION_PATIENT)
+        .ok_or("no ImageOrientationPatient (0020,0037): not a slice of a volume")?;
     let ps = get_f64s(&obj, tags::PIXEL_SPACING).ok_or("no PixelSpacing (0028,0030)")?;
     if ipp.len() != 3 || iop.len() != 6 || ps.len() != 2 {
         return Err("ImagePositionPatient, ImageOrientationPatient or PixelSpacing has the wrong number of values".into());
@@ -123,10 +147,16 @@ fn read_header(path: &Path) -> Result<SliceHeader, String> {
     if ipp.iter().chain(&iop).chain(&ps).any(|v| !v.is_finite()) || ps.iter().any(|v| *v <= 0.0) {
         return Err("geometry tags hold non-finite or non-positive values".into());
     }
-    let slope = get_f64s(&obj, tags::RESCALE_SLOPE).and_then(|v| v.first().copied()).unwrap_or(1.0);
-    let intercept = get_f64s(&obj, tags::RESCALE_INTERCEPT).and_then(|v| v.first().copied()).unwrap_or(0.0);
+    let slope = get_f64s(&obj, tags::RESCALE_SLOPE)
+        .and_then(|v| v.first().copied())
+        .unwrap_or(1.0);
+    let intercept = get_f64s(&obj, tags::RESCALE_INTERCEPT)
+        .and_then(|v| v.first().copied())
+        .unwrap_or(0.0);
     if !slope.is_finite() || slope == 0.0 || !intercept.is_finite() {
-        return Err(format!("RescaleSlope {slope} / RescaleIntercept {intercept} are not usable"));
+        return Err(format!(
+            "RescaleSlope {slope} / RescaleIntercept {intercept} are not usable"
+        ));
     }
     Ok(SliceHeader {
         path: path.to_path_buf(),
@@ -154,7 +184,9 @@ fn collect_files(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) -> Result<(),
     let rd = std::fs::read_dir(dir).map_err(|e| FormatError::io(dir, e))?;
     for entry in rd {
         let entry = entry.map_err(|e| FormatError::io(dir, e))?;
-        let ft = entry.file_type().map_err(|e| FormatError::io(&entry.path(), e))?;
+        let ft = entry
+            .file_type()
+            .map_err(|e| FormatError::io(&entry.path(), e))?;
         if ft.is_dir() {
             collect_files(&entry.path(), out, depth + 1)?;
         } else if ft.is_file() {
@@ -171,19 +203,32 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// Converts one slice's pixel data to stored values.
 fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), FormatError> {
     let obj = open(&h.path, false).map_err(|r| FormatError::field(&h.path, "file", r))?;
     let field = tag_name(tags::PIXEL_DATA);
-    let el = obj.element(tags::PIXEL_DATA).map_err(|_| FormatError::field(&h.path, &field, "missing"))?;
-    let bytes = el.to_bytes().map_err(|e| FormatError::field(&h.path, &field, format!("not native pixel data: {e}")))?;
+    let el = obj
+        .element(tags::PIXEL_DATA)
+        .map_err(|_| FormatError::field(&h.path, &field, "missing"))?;
+    let bytes = el
+        .to_bytes()
+        .map_err(|e| FormatError::field(&h.path, &field, format!("not native pixel data: {e}")))?;
     let n = h.rows * h.cols;
     let bpp = (h.bits_allocated / 8) as usize;
     if bytes.len() < n * bpp {
-        return Err(FormatError::Truncated { path: h.path.clone(), what: format!("PixelData {field}"), expected: (n * bpp) as u64, actual: bytes.len() as u64 });
+        return Err(FormatError::Truncated {
+            path: h.path.clone(),
+            what: format!("PixelData {field}"),
+            expected: (n * bpp) as u64,
+            actual: bytes.len() as u64,
+        });
     }
     let bs = h.bits_stored as u32;
     let mask: u32 = if bs >= 16 { 0xffff } else { (1u32 << bs) - 1 };
@@ -192,19 +237,41 @@ fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), Fo
             bytes[i] as u32
         } else {
             let a = [bytes[2 * i], bytes[2 * i + 1]];
-            (if h.big_endian { u16::from_be_bytes(a) } else { u16::from_le_bytes(a) }) as u32
+            (if h.big_endian {
+                u16::from_be_bytes(a)
+            } else {
+                u16::from_le_bytes(a)
+            }) as u32
         } & mask;
-        let v: i64 = if h.signed && bs > 0 && raw & (1 << (bs - 1)) != 0 { raw as i64 - (1i64 << bs) } else { raw as i64 };
+        let v: i64 = if h.signed && bs > 0 && raw & (1 << (bs - 1)) != 0 {
+            raw as i64 - (1i64 << bs)
+        } else {
+            raw as i64
+        };
         *o = (v + offset).clamp(0, 65535) as u16;
     }
     Ok(())
 }
 
-pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> Result<(Volume, LoadReport), FormatError> {
-    let (dir, wanted_file) = if input.is_dir() { (input.to_path_buf(), None) } else { (input.parent().unwrap_or(Path::new(".")).to_path_buf(), Some(input.to_path_buf())) };
+pub(crate) fn load(
+    input: &Path,
+    opts: &ReadOptions,
+    progress: Progress<'_>,
+) -> Result<(Volume, LoadReport), FormatError> {
+    let (dir, wanted_file) = if input.is_dir() {
+        (input.to_path_buf(), None)
+    } else {
+        (
+            input.parent().unwrap_or(Path::new(".")).to_path_buf(),
+            Some(input.to_path_buf()),
+        )
+    };
     let mut files = Vec::new();
     if wanted_file.is_some() {
-        for e in std::fs::read_dir(&dir).map_err(|e| FormatError::io(&dir, e))?.flatten() {
+        for e in std::fs::read_dir(&dir)
+            .map_err(|e| FormatError::io(&dir, e))?
+            .flatten()
+        {
             if e.file_type().map(|t| t.is_file()).unwrap_or(false) {
                 files.push(e.path());
             }
@@ -214,7 +281,10 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
     }
     files.sort();
     if files.is_empty() {
-        return Err(FormatError::NoVolume { path: input.into(), reason: "the folder holds no files".into() });
+        return Err(FormatError::NoVolume {
+            path: input.into(),
+            reason: "the folder holds no files".into(),
+        });
     }
     // Pass 1: headers only, in parallel.
     let headers: Vec<Result<SliceHeader, (PathBuf, String)>> = files
@@ -222,12 +292,18 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
         .map(|p| {
             let size = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
             if size > opts.limit_bytes {
-                return Err((p.clone(), format!("{size} bytes, over the allocation limit")));
+                return Err((
+                    p.clone(),
+                    format!("{size} bytes, over the allocation limit"),
+                ));
             }
             read_header(p).map_err(|r| (p.clone(), r))
         })
         .collect();
-    let mut report = LoadReport { format: "dicom".into(), ..Default::default() };
+    let mut report = LoadReport {
+        format: "dicom".into(),
+        ..Default::default()
+    };
     let mut by_series: BTreeMap<String, Vec<SliceHeader>> = BTreeMap::new();
     for h in headers {
         match h {
@@ -242,37 +318,74 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
         for s in slices {
             by_size.entry((s.cols, s.rows)).or_default().push(s);
         }
-        let best = by_size.iter().max_by_key(|(_, v)| v.len()).map(|(k, _)| *k).expect("non-empty series");
+        let best = by_size
+            .iter()
+            .max_by_key(|(_, v)| v.len())
+            .map(|(k, _)| *k)
+            .expect("non-empty series");
         let mut main = Vec::new();
         for (size, v) in by_size {
             if size == best {
                 main = v;
             } else {
                 for s in v {
-                    report.files_skipped.push((s.path, format!("{}x{} slice in a series of {}x{} slices (scout or localizer)", size.0, size.1, best.0, best.1)));
+                    report.files_skipped.push((
+                        s.path,
+                        format!(
+                            "{}x{} slice in a series of {}x{} slices (scout or localizer)",
+                            size.0, size.1, best.0, best.1
+                        ),
+                    ));
                 }
             }
         }
-        let info = SeriesInfo { uid, description: main[0].description.clone(), slices: main.len(), size: [best.0, best.1] };
+        let info = SeriesInfo {
+            uid,
+            description: main[0].description.clone(),
+            slices: main.len(),
+            size: [best.0, best.1],
+        };
         series.push((info, main));
     }
     series.sort_by(|a, b| b.0.slices.cmp(&a.0.slices).then(a.0.uid.cmp(&b.0.uid)));
     report.series = series.iter().map(|s| s.0.clone()).collect();
     if series.is_empty() {
-        let why = report.files_skipped.first().map(|(p, r)| format!("{}: {r}", p.display())).unwrap_or_default();
-        return Err(FormatError::NoVolume { path: input.into(), reason: format!("no DICOM image slices among {} files (first: {why})", files.len()) });
+        let why = report
+            .files_skipped
+            .first()
+            .map(|(p, r)| format!("{}: {r}", p.display()))
+            .unwrap_or_default();
+        return Err(FormatError::NoVolume {
+            path: input.into(),
+            reason: format!(
+                "no DICOM image slices among {} files (first: {why})",
+                files.len()
+            ),
+        });
     }
     let chosen = match (opts.series, &wanted_file) {
         (Some(n), _) => {
             if n >= series.len() {
-                return Err(FormatError::field(input, "--series", format!("{n} is out of range: {} series found", series.len())));
+                return Err(FormatError::field(
+                    input,
+                    "--series",
+                    format!("{n} is out of range: {} series found", series.len()),
+                ));
             }
             n
         }
-        (None, Some(f)) => series.iter().position(|s| s.1.iter().any(|h| &h.path == f)).ok_or_else(|| FormatError::NoVolume {
-            path: f.clone(),
-            reason: report.files_skipped.iter().find(|(p, _)| p == f).map(|(_, r)| r.clone()).unwrap_or_else(|| "not a slice".into()),
-        })?,
+        (None, Some(f)) => series
+            .iter()
+            .position(|s| s.1.iter().any(|h| &h.path == f))
+            .ok_or_else(|| FormatError::NoVolume {
+                path: f.clone(),
+                reason: report
+                    .files_skipped
+                    .iter()
+                    .find(|(p, _)| p == f)
+                    .map(|(_, r)| r.clone())
+                    .unwrap_or_else(|| "not a slice".into()),
+            })?,
         (None, None) => 0,
     };
     report.chosen_series = Some(chosen);
@@ -280,24 +393,58 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
     for (i, (info, other)) in series.iter().enumerate() {
         let _ = i;
         for s in other {
-            report.files_skipped.push((s.path.clone(), format!("belongs to another series ({})", info.uid)));
+            report.files_skipped.push((
+                s.path.clone(),
+                format!("belongs to another series ({})", info.uid),
+            ));
         }
     }
     let first = slices[0].clone();
     let dirpath = dir.as_path();
     // Consistency of everything that defines the volume.
     for s in &slices {
-        if s.iop.iter().zip(&first.iop).any(|(a, b)| (a - b).abs() > 1e-3) {
-            return Err(FormatError::Inconsistent { path: s.path.clone(), reason: format!("ImageOrientationPatient {:?} differs from {:?} in {}", s.iop, first.iop, first.path.display()) });
+        if s.iop
+            .iter()
+            .zip(&first.iop)
+            .any(|(a, b)| (a - b).abs() > 1e-3)
+        {
+            return Err(FormatError::Inconsistent {
+                path: s.path.clone(),
+                reason: format!(
+                    "ImageOrientationPatient {:?} differs from {:?} in {}",
+                    s.iop,
+                    first.iop,
+                    first.path.display()
+                ),
+            });
         }
-        if (s.bits_allocated, s.bits_stored, s.signed) != (first.bits_allocated, first.bits_stored, first.signed) {
-            return Err(FormatError::Inconsistent { path: s.path.clone(), reason: "BitsAllocated / BitsStored / PixelRepresentation differ between slices".into() });
+        if (s.bits_allocated, s.bits_stored, s.signed)
+            != (first.bits_allocated, first.bits_stored, first.signed)
+        {
+            return Err(FormatError::Inconsistent {
+                path: s.path.clone(),
+                reason: "BitsAllocated / BitsStored / PixelRepresentation differ between slices"
+                    .into(),
+            });
         }
         if (s.slope - first.slope).abs() > 1e-9 || (s.intercept - first.intercept).abs() > 1e-9 {
-            return Err(FormatError::Unsupported { path: s.path.clone(), what: format!("RescaleSlope/Intercept varying between slices ({}/{} vs {}/{})", s.slope, s.intercept, first.slope, first.intercept) });
+            return Err(FormatError::Unsupported {
+                path: s.path.clone(),
+                what: format!(
+                    "RescaleSlope/Intercept varying between slices ({}/{} vs {}/{})",
+                    s.slope, s.intercept, first.slope, first.intercept
+                ),
+            });
         }
-        if s.pixel_spacing.iter().zip(&first.pixel_spacing).any(|(a, b)| (a - b).abs() > 1e-4) {
-            return Err(FormatError::Inconsistent { path: s.path.clone(), reason: "PixelSpacing differs between slices".into() });
+        if s.pixel_spacing
+            .iter()
+            .zip(&first.pixel_spacing)
+            .any(|(a, b)| (a - b).abs() > 1e-4)
+        {
+            return Err(FormatError::Inconsistent {
+                path: s.path.clone(),
+                reason: "PixelSpacing differs between slices".into(),
+            });
         }
     }
     let row_dir = [first.iop[0], first.iop[1], first.iop[2]];
@@ -305,7 +452,11 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
     let normal = cross(row_dir, col_dir);
     let nlen = dot(normal, normal).sqrt();
     if !(nlen > 0.5) {
-        return Err(FormatError::field(&first.path, tag_name(tags::IMAGE_ORIENTATION_PATIENT), format!("{:?} is not two orthonormal directions", first.iop)));
+        return Err(FormatError::field(
+            &first.path,
+            tag_name(tags::IMAGE_ORIENTATION_PATIENT),
+            format!("{:?} is not two orthonormal directions", first.iop),
+        ));
     }
     let normal = normal.map(|c| c / nlen);
     // Sort by position along the normal, never by file name.
@@ -316,14 +467,23 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
         if let Some(last) = kept.last() {
             if (dot(s.ipp, normal) - dot(last.ipp, normal)).abs() < DUPLICATE_MM {
                 dups += 1;
-                report.files_skipped.push((s.path, format!("duplicate slice position {:.3} mm (same as {})", dot(last.ipp, normal), last.path.display())));
+                report.files_skipped.push((
+                    s.path,
+                    format!(
+                        "duplicate slice position {:.3} mm (same as {})",
+                        dot(last.ipp, normal),
+                        last.path.display()
+                    ),
+                ));
                 continue;
             }
         }
         kept.push(s);
     }
     if dups > 0 {
-        report.notes.push(format!("{dups} duplicate slice position(s) dropped"));
+        report
+            .notes
+            .push(format!("{dups} duplicate slice position(s) dropped"));
     }
     let slices = kept;
     let n = slices.len();
@@ -333,20 +493,42 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
         let mut sorted = gaps.clone();
         sorted.sort_by(f64::total_cmp);
         let median = sorted[sorted.len() / 2];
-        let variable = gaps.iter().any(|g| (g - median).abs() > SPACING_TOLERANCE * median);
+        let variable = gaps
+            .iter()
+            .any(|g| (g - median).abs() > SPACING_TOLERANCE * median);
         if variable {
             let min = sorted[0];
             let max = sorted[sorted.len() - 1];
-            let missing: Vec<usize> = gaps.iter().enumerate().filter(|(_, g)| **g > 1.5 * median && ((*g / median).round() - *g / median).abs() < 0.1).map(|(i, _)| i).collect();
+            let missing: Vec<usize> = gaps
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| {
+                    **g > 1.5 * median && ((*g / median).round() - *g / median).abs() < 0.1
+                })
+                .map(|(i, _)| i)
+                .collect();
             let what = if !missing.is_empty() {
-                format!("missing slice(s): gap after slice {} ({} mm, median spacing {median:.3} mm)", missing.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", "), gaps[missing[0]])
+                format!(
+                    "missing slice(s): gap after slice {} ({} mm, median spacing {median:.3} mm)",
+                    missing
+                        .iter()
+                        .map(|i| i.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    gaps[missing[0]]
+                )
             } else {
                 format!("variable slice spacing {min:.3}..{max:.3} mm (median {median:.3} mm)")
             };
             if !opts.resample {
-                return Err(FormatError::Inconsistent { path: dirpath.into(), reason: format!("{what}; --no-resample forbids resampling") });
+                return Err(FormatError::Inconsistent {
+                    path: dirpath.into(),
+                    reason: format!("{what}; --no-resample forbids resampling"),
+                });
             }
-            report.notes.push(format!("{what}: resampled onto a uniform grid of {median:.3} mm"));
+            report.notes.push(format!(
+                "{what}: resampled onto a uniform grid of {median:.3} mm"
+            ));
             Some(median)
         } else {
             None
@@ -357,19 +539,33 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
     };
     let in_plane = [first.pixel_spacing[1], first.pixel_spacing[0]];
     let (nz, step_vec) = match uniform {
-        None if n >= 2 => (n, sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (n - 1) as f64)),
+        None if n >= 2 => (
+            n,
+            sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (n - 1) as f64),
+        ),
         None => (1, normal.map(|c| c * first.pixel_spacing[0])),
         Some(median) => {
             let extent = pos[n - 1] - pos[0];
             let nz = ((extent / median).round() as usize + 1).max(2);
-            (nz, sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (nz - 1) as f64))
+            (
+                nz,
+                sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (nz - 1) as f64),
+            )
         }
     };
     let dims = [first.cols, first.rows, nz];
     // Signed data are shifted so that stored values are non-negative.
-    let offset: i64 = if first.signed { 1i64 << (first.bits_stored - 1) } else { 0 };
-    let encoding = ValueEncoding { slope: first.slope, intercept: first.intercept - offset as f64 * first.slope };
-    let mut builder = BrickedVolumeBuilder::new(dims, opts.limit_bytes).map_err(|e| FormatError::volume(dirpath, e))?;
+    let offset: i64 = if first.signed {
+        1i64 << (first.bits_stored - 1)
+    } else {
+        0
+    };
+    let encoding = ValueEncoding {
+        slope: first.slope,
+        intercept: first.intercept - offset as f64 * first.slope,
+    };
+    let mut builder = BrickedVolumeBuilder::new(dims, opts.limit_bytes)
+        .map_err(|e| FormatError::volume(dirpath, e))?;
     let done = AtomicU64::new(0);
     let plane = dims[0] * dims[1];
     match uniform {
@@ -403,19 +599,33 @@ pub(crate) fn load(input: &Path, opts: &ReadOptions, progress: Progress<'_>) -> 
             })?;
         }
     }
-    let linear = Mat3::from_cols([row_dir.map(|c| c * in_plane[0]), col_dir.map(|c| c * in_plane[1]), step_vec]);
+    let linear = Mat3::from_cols([
+        row_dir.map(|c| c * in_plane[0]),
+        col_dir.map(|c| c * in_plane[1]),
+        step_vec,
+    ]);
     let wfv = Mat4::from_linear_translation(&linear, slices[0].ipp);
     let zlen = dot(step_vec, step_vec).sqrt();
     let spacing = opts.spacing.unwrap_or([in_plane[0], in_plane[1], zlen]);
-    let mut vol = Volume::new(builder.finish(), spacing, wfv, encoding).map_err(|e| FormatError::volume(dirpath, e))?;
+    let mut vol = Volume::new(builder.finish(), spacing, wfv, encoding)
+        .map_err(|e| FormatError::volume(dirpath, e))?;
     vol.metadata.modality = Some(first.modality.clone()).filter(|m| !m.is_empty());
     vol.metadata.description = Some(first.description.clone()).filter(|m| !m.is_empty());
-    report.dtype = format!("{}{}", if first.signed { "i" } else { "u" }, first.bits_allocated);
+    report.dtype = format!(
+        "{}{}",
+        if first.signed { "i" } else { "u" },
+        first.bits_allocated
+    );
     report.rescale = [first.slope, first.intercept];
     report.files_read = n;
-    let tilt = (dot(step_vec.map(|c| c / zlen), normal)).clamp(-1.0, 1.0).acos().to_degrees();
+    let tilt = (dot(step_vec.map(|c| c / zlen), normal))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
     if tilt > 0.5 {
-        report.notes.push(format!("gantry tilt {tilt:.1}°: world_from_voxel is sheared"));
+        report.notes.push(format!(
+            "gantry tilt {tilt:.1}°: world_from_voxel is sheared"
+        ));
     }
     Ok((vol, report))
 }

@@ -101,7 +101,11 @@ pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 
 /// Loads `input`: `demo` or `demo:XxYxZ`, a DICOM folder or file, `.nii`/`.nii.gz`, `.nrrd`/`.nhdr`,
 /// `.mha`/`.mhd`, or a raw file when `opts.raw` is set.
-pub fn load(input: &str, opts: &ReadOptions, progress: Progress<'_>) -> Result<(Volume, LoadReport), FormatError> {
+pub fn load(
+    input: &str,
+    opts: &ReadOptions,
+    progress: Progress<'_>,
+) -> Result<(Volume, LoadReport), FormatError> {
     if let Some(rest) = input.strip_prefix("demo") {
         if rest.is_empty() || rest.starts_with(':') {
             let dims = phantom::parse_demo_dims(input)?;
@@ -116,7 +120,10 @@ pub fn load(input: &str, opts: &ReadOptions, progress: Progress<'_>) -> Result<(
     if meta.is_dir() {
         return dicom::load(path, opts, progress);
     }
-    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         nifti::load(path, opts)
     } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {

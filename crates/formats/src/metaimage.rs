@@ -19,7 +19,12 @@ fn sample_type(path: &Path, t: &str) -> Result<SampleType, FormatError> {
         "MET_UINT" | "MET_ULONG" => SampleType::U32,
         "MET_FLOAT" => SampleType::F32,
         "MET_DOUBLE" => SampleType::F64,
-        other => return Err(FormatError::Unsupported { path: path.into(), what: format!("MetaImage ElementType `{other}`") }),
+        other => {
+            return Err(FormatError::Unsupported {
+                path: path.into(),
+                what: format!("MetaImage ElementType `{other}`"),
+            })
+        }
     })
 }
 
@@ -29,7 +34,11 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let mut pos = 0usize;
     let mut data_start = None;
     while pos < file.len() {
-        let end = file[pos..].iter().position(|&c| c == b'\n').map(|e| pos + e).unwrap_or(file.len());
+        let end = file[pos..]
+            .iter()
+            .position(|&c| c == b'\n')
+            .map(|e| pos + e)
+            .unwrap_or(file.len());
         let line = String::from_utf8_lossy(&file[pos..end]).trim().to_string();
         pos = (end + 1).min(file.len());
         if let Some((k, v)) = line.split_once('=') {
@@ -42,34 +51,67 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
                 break;
             }
         } else if !line.is_empty() {
-            return Err(FormatError::field(path, "header", format!("line `{}` is not `Key = Value`", line.chars().take(60).collect::<String>())));
+            return Err(FormatError::field(
+                path,
+                "header",
+                format!(
+                    "line `{}` is not `Key = Value`",
+                    line.chars().take(60).collect::<String>()
+                ),
+            ));
         }
     }
     let get = |k: &str| fields.get(k).map(String::as_str);
-    let data_file = get("ElementDataFile").ok_or_else(|| FormatError::field(path, "ElementDataFile", "missing"))?;
-    let ndims: usize = get("NDims").ok_or_else(|| FormatError::field(path, "NDims", "missing"))?.parse()
+    let data_file = get("ElementDataFile")
+        .ok_or_else(|| FormatError::field(path, "ElementDataFile", "missing"))?;
+    let ndims: usize = get("NDims")
+        .ok_or_else(|| FormatError::field(path, "NDims", "missing"))?
+        .parse()
         .map_err(|e| FormatError::field(path, "NDims", format!("{e}")))?;
     if !(2..=3).contains(&ndims) {
-        return Err(FormatError::Unsupported { path: path.into(), what: format!("MetaImage NDims {ndims} (only 2 or 3)") });
+        return Err(FormatError::Unsupported {
+            path: path.into(),
+            what: format!("MetaImage NDims {ndims} (only 2 or 3)"),
+        });
     }
-    let dims = parse_dims(path, "DimSize", get("DimSize").ok_or_else(|| FormatError::field(path, "DimSize", "missing"))?)?;
+    let dims = parse_dims(
+        path,
+        "DimSize",
+        get("DimSize").ok_or_else(|| FormatError::field(path, "DimSize", "missing"))?,
+    )?;
     if let Some(c) = get("ElementNumberOfChannels") {
         if c != "1" {
-            return Err(FormatError::Unsupported { path: path.into(), what: format!("ElementNumberOfChannels {c}") });
+            return Err(FormatError::Unsupported {
+                path: path.into(),
+                what: format!("ElementNumberOfChannels {c}"),
+            });
         }
     }
-    let sample = sample_type(path, get("ElementType").ok_or_else(|| FormatError::field(path, "ElementType", "missing"))?)?;
-    let big_endian = matches!(get("BinaryDataByteOrderMSB").or(get("ElementByteOrderMSB")), Some("True") | Some("true"));
+    let sample = sample_type(
+        path,
+        get("ElementType").ok_or_else(|| FormatError::field(path, "ElementType", "missing"))?,
+    )?;
+    let big_endian = matches!(
+        get("BinaryDataByteOrderMSB").or(get("ElementByteOrderMSB")),
+        Some("True") | Some("true")
+    );
     let compressed = matches!(get("CompressedData"), Some("True") | Some("true"));
     let spacing = match get("ElementSpacing").or(get("ElementSize")) {
-        Some(s) if ndims == 3 => check_spacing(path, "ElementSpacing", parse_numbers::<3>(path, "ElementSpacing", s)?)?,
+        Some(s) if ndims == 3 => check_spacing(
+            path,
+            "ElementSpacing",
+            parse_numbers::<3>(path, "ElementSpacing", s)?,
+        )?,
         Some(s) => {
             let [a, b] = parse_numbers::<2>(path, "ElementSpacing", s)?;
             check_spacing(path, "ElementSpacing", [a, b, 1.0])?
         }
         None => [1.0; 3],
     };
-    let dir = match get("TransformMatrix").or(get("Orientation")).or(get("Rotation")) {
+    let dir = match get("TransformMatrix")
+        .or(get("Orientation"))
+        .or(get("Rotation"))
+    {
         Some(s) if ndims == 3 => {
             let m = parse_numbers::<9>(path, "TransformMatrix", s)?;
             // MetaImage stores the direction cosines column by column.
@@ -89,17 +131,30 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         (file[start..].to_vec(), 1)
     } else {
         if Path::new(data_file).is_absolute() || data_file.split(['/', '\\']).any(|c| c == "..") {
-            return Err(FormatError::field(path, "ElementDataFile", format!("`{data_file}` points outside the header's folder")));
+            return Err(FormatError::field(
+                path,
+                "ElementDataFile",
+                format!("`{data_file}` points outside the header's folder"),
+            ));
         }
         if data_file.contains('%') || data_file.starts_with("LIST") {
-            return Err(FormatError::Unsupported { path: path.into(), what: format!("ElementDataFile `{data_file}` (file lists)") });
+            return Err(FormatError::Unsupported {
+                path: path.into(),
+                what: format!("ElementDataFile `{data_file}` (file lists)"),
+            });
         }
         let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
         (read_file(&p, opts.limit_bytes)?, 2)
     };
-    let mut body = if compressed { inflate(path, &raw, is_gzip(&raw), data_len)? } else { raw };
+    let mut body = if compressed {
+        inflate(path, &raw, is_gzip(&raw), data_len)?
+    } else {
+        raw
+    };
     if let Some(hs) = get("HeaderSize") {
-        let hs: i64 = hs.parse().map_err(|e| FormatError::field(path, "HeaderSize", format!("{e}")))?;
+        let hs: i64 = hs
+            .parse()
+            .map_err(|e| FormatError::field(path, "HeaderSize", format!("{e}")))?;
         if hs == -1 {
             // -1: the data are the last bytes of the file.
             if body.len() >= data_len {
@@ -108,11 +163,35 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         } else if hs >= 0 {
             let hs = hs as usize;
             if hs > body.len() {
-                return Err(FormatError::Truncated { path: path.into(), what: "HeaderSize".into(), expected: hs as u64, actual: body.len() as u64 });
+                return Err(FormatError::Truncated {
+                    path: path.into(),
+                    what: "HeaderSize".into(),
+                    expected: hs as u64,
+                    actual: body.len() as u64,
+                });
             }
             body.drain(..hs);
         }
     }
-    let vol = volume_from_samples(path, &body, sample, big_endian, dims, [1.0, 0.0], spacing, wfv, opts)?;
-    Ok((vol, LoadReport { format: "metaimage".into(), dtype: sample.name().into(), rescale: [1.0, 0.0], files_read, ..Default::default() }))
+    let vol = volume_from_samples(
+        path,
+        &body,
+        sample,
+        big_endian,
+        dims,
+        [1.0, 0.0],
+        spacing,
+        wfv,
+        opts,
+    )?;
+    Ok((
+        vol,
+        LoadReport {
+            format: "metaimage".into(),
+            dtype: sample.name().into(),
+            rescale: [1.0, 0.0],
+            files_read,
+            ..Default::default()
+        },
+    ))
 }

@@ -12,13 +12,22 @@ fn sample_type(path: &Path, t: &str) -> Result<SampleType, FormatError> {
     Ok(match t.trim() {
         "signed char" | "int8" | "int8_t" => SampleType::I8,
         "uchar" | "unsigned char" | "uint8" | "uint8_t" => SampleType::U8,
-        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => SampleType::I16,
-        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => SampleType::U16,
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => {
+            SampleType::I16
+        }
+        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => {
+            SampleType::U16
+        }
         "int" | "signed int" | "int32" | "int32_t" => SampleType::I32,
         "uint" | "unsigned int" | "uint32" | "uint32_t" => SampleType::U32,
         "float" => SampleType::F32,
         "double" => SampleType::F64,
-        other => return Err(FormatError::Unsupported { path: path.into(), what: format!("NRRD type `{other}`") }),
+        other => {
+            return Err(FormatError::Unsupported {
+                path: path.into(),
+                what: format!("NRRD type `{other}`"),
+            })
+        }
     })
 }
 
@@ -39,7 +48,11 @@ fn parse_vectors(path: &Path, field: &str, s: &str) -> Result<Vec<[f64; 3]>, For
 pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {
     let file = read_file(path, opts.limit_bytes)?;
     if !file.starts_with(b"NRRD000") {
-        return Err(FormatError::field(path, "magic", "file does not start with NRRD000x"));
+        return Err(FormatError::field(
+            path,
+            "magic",
+            "file does not start with NRRD000x",
+        ));
     }
     // Header: lines up to the first empty line (or end of file for a detached header).
     let mut fields: HashMap<String, String> = HashMap::new();
@@ -47,8 +60,14 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let mut data_start = file.len();
     let mut first = true;
     while pos < file.len() {
-        let end = file[pos..].iter().position(|&c| c == b'\n').map(|e| pos + e).unwrap_or(file.len());
-        let line = String::from_utf8_lossy(&file[pos..end]).trim_end_matches('\r').to_string();
+        let end = file[pos..]
+            .iter()
+            .position(|&c| c == b'\n')
+            .map(|e| pos + e)
+            .unwrap_or(file.len());
+        let line = String::from_utf8_lossy(&file[pos..end])
+            .trim_end_matches('\r')
+            .to_string();
         pos = end + 1;
         if first {
             first = false;
@@ -82,20 +101,42 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         .parse()
         .map_err(|e| FormatError::field(path, "dimension", format!("{e}")))?;
     if !(2..=3).contains(&dimension) {
-        return Err(FormatError::Unsupported { path: path.into(), what: format!("NRRD dimension {dimension} (only 2 or 3)") });
+        return Err(FormatError::Unsupported {
+            path: path.into(),
+            what: format!("NRRD dimension {dimension} (only 2 or 3)"),
+        });
     }
-    let dims = parse_dims(path, "sizes", get("sizes").ok_or_else(|| FormatError::field(path, "sizes", "missing"))?)?;
-    let sample = sample_type(path, get("type").ok_or_else(|| FormatError::field(path, "type", "missing"))?)?;
+    let dims = parse_dims(
+        path,
+        "sizes",
+        get("sizes").ok_or_else(|| FormatError::field(path, "sizes", "missing"))?,
+    )?;
+    let sample = sample_type(
+        path,
+        get("type").ok_or_else(|| FormatError::field(path, "type", "missing"))?,
+    )?;
     let big_endian = match get("endian") {
         Some("big") => true,
         Some("little") | None => false,
-        Some(o) => return Err(FormatError::field(path, "endian", format!("`{o}` is neither little nor big"))),
+        Some(o) => {
+            return Err(FormatError::field(
+                path,
+                "endian",
+                format!("`{o}` is neither little nor big"),
+            ))
+        }
     };
-    let encoding = get("encoding").ok_or_else(|| FormatError::field(path, "encoding", "missing"))?;
+    let encoding =
+        get("encoding").ok_or_else(|| FormatError::field(path, "encoding", "missing"))?;
     let gzip = match encoding {
         "raw" => false,
         "gzip" | "gz" => true,
-        other => return Err(FormatError::Unsupported { path: path.into(), what: format!("NRRD encoding `{other}`") }),
+        other => {
+            return Err(FormatError::Unsupported {
+                path: path.into(),
+                what: format!("NRRD encoding `{other}`"),
+            })
+        }
     };
     let data_len = crate::convert::checked_data_len(path, dims, sample, opts)?;
 
@@ -103,7 +144,11 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let (linear, mut origin) = if let Some(sd) = get("space directions") {
         let v = parse_vectors(path, "space directions", sd)?;
         if v.len() < dimension.min(3) {
-            return Err(FormatError::field(path, "space directions", format!("{} vectors for dimension {dimension}", v.len())));
+            return Err(FormatError::field(
+                path,
+                "space directions",
+                format!("{} vectors for dimension {dimension}", v.len()),
+            ));
         }
         let c2 = if v.len() > 2 { v[2] } else { [0.0, 0.0, 1.0] };
         (Mat3::from_cols([v[0], v[1], c2]), [0.0; 3])
@@ -119,7 +164,11 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         (Mat3::diag(check_spacing(path, "spacings", s)?), [0.0; 3])
     };
     if let Some(o) = get("space origin") {
-        origin = parse_numbers::<3>(path, "space origin", o.trim().trim_start_matches('(').trim_end_matches(')'))?;
+        origin = parse_numbers::<3>(
+            path,
+            "space origin",
+            o.trim().trim_start_matches('(').trim_end_matches(')'),
+        )?;
     }
     // brickcast's world is LPS; convert RAS-based spaces.
     let flip = match get("space").unwrap_or("") {
@@ -131,12 +180,22 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let lin = f.mul(&linear);
     let org = f.mul_vec(origin);
     let wfv = Mat4::from_linear_translation(&lin, org);
-    let spacing = check_spacing(path, "space directions", [0, 1, 2].map(|j| {
-        let c = lin.col(j);
-        (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
-    }))?;
+    let spacing = check_spacing(
+        path,
+        "space directions",
+        [0, 1, 2].map(|j| {
+            let c = lin.col(j);
+            (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+        }),
+    )?;
     let skip: usize = match get("byte skip") {
-        Some(s) => s.parse().map_err(|_| FormatError::field(path, "byte skip", format!("`{s}` (only non-negative counts)")))?,
+        Some(s) => s.parse().map_err(|_| {
+            FormatError::field(
+                path,
+                "byte skip",
+                format!("`{s}` (only non-negative counts)"),
+            )
+        })?,
         None => 0,
     };
 
@@ -160,52 +219,113 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
             out
         }
     };
-    let vol = volume_from_samples(path, &body, sample, big_endian, dims, [1.0, 0.0], spacing, wfv, opts)?;
-    Ok((vol, LoadReport { format: "nrrd".into(), dtype: sample.name().into(), rescale: [1.0, 0.0], files_read, ..Default::default() }))
+    let vol = volume_from_samples(
+        path,
+        &body,
+        sample,
+        big_endian,
+        dims,
+        [1.0, 0.0],
+        spacing,
+        wfv,
+        opts,
+    )?;
+    Ok((
+        vol,
+        LoadReport {
+            format: "nrrd".into(),
+            dtype: sample.name().into(),
+            rescale: [1.0, 0.0],
+            files_read,
+            ..Default::default()
+        },
+    ))
 }
 
 /// Decodes one chunk of data, requiring exactly `len` bytes after `skip`.
-fn decode(path: &Path, data: &[u8], gzip: bool, skip: usize, len: usize) -> Result<Vec<u8>, FormatError> {
+fn decode(
+    path: &Path,
+    data: &[u8],
+    gzip: bool,
+    skip: usize,
+    len: usize,
+) -> Result<Vec<u8>, FormatError> {
     let raw: Vec<u8> = if gzip {
-        inflate(path, data, true, len.checked_add(skip).ok_or_else(|| FormatError::field(path, "byte skip", "overflows"))?)?
+        inflate(
+            path,
+            data,
+            true,
+            len.checked_add(skip)
+                .ok_or_else(|| FormatError::field(path, "byte skip", "overflows"))?,
+        )?
     } else {
         data.to_vec()
     };
     let need = skip + len;
     if raw.len() < need {
-        return Err(FormatError::Truncated { path: path.into(), what: "NRRD data".into(), expected: need as u64, actual: raw.len() as u64 });
+        return Err(FormatError::Truncated {
+            path: path.into(),
+            what: "NRRD data".into(),
+            expected: need as u64,
+            actual: raw.len() as u64,
+        });
     }
     Ok(raw[skip..need].to_vec())
 }
 
 /// File names of a detached header: one name, a `%d` pattern `fmt min max step [subdim]`, or a LIST.
-fn data_file_names(path: &Path, spec: &str, list: Option<&str>, nz: usize) -> Result<Vec<String>, FormatError> {
+fn data_file_names(
+    path: &Path,
+    spec: &str,
+    list: Option<&str>,
+    nz: usize,
+) -> Result<Vec<String>, FormatError> {
     let names: Vec<String> = if spec.starts_with("LIST") {
-        list.unwrap_or("").lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect()
+        list.unwrap_or("")
+            .lines()
+            .map(|l| l.trim().to_string())
+            .filter(|l| !l.is_empty())
+            .collect()
     } else {
         let parts: Vec<&str> = spec.split_whitespace().collect();
         if parts.len() >= 4 && parts[0].contains('%') {
             let num = |i: usize| -> Result<i64, FormatError> {
-                parts[i].parse::<i64>().map_err(|e| FormatError::field(path, "data file", format!("`{}`: {e}", parts[i])))
+                parts[i].parse::<i64>().map_err(|e| {
+                    FormatError::field(path, "data file", format!("`{}`: {e}", parts[i]))
+                })
             };
             let (min, max, step) = (num(1)?, num(2)?, num(3)?);
             let span = max.checked_sub(min).filter(|_| step != 0).map(|d| d / step);
             if span.is_none_or(|s| s < 0 || s as u64 + 1 != nz as u64) {
-                return Err(FormatError::field(path, "data file", format!("`{spec}` does not give {nz} files")));
+                return Err(FormatError::field(
+                    path,
+                    "data file",
+                    format!("`{spec}` does not give {nz} files"),
+                ));
             }
             let count = ((max - min) / step + 1) as usize;
-            (0..count).map(|i| format_pattern(parts[0], min + i as i64 * step)).collect::<Result<_, _>>()
+            (0..count)
+                .map(|i| format_pattern(parts[0], min + i as i64 * step))
+                .collect::<Result<_, _>>()
                 .map_err(|r| FormatError::field(path, "data file", r))?
         } else {
             vec![spec.to_string()]
         }
     };
     if names.is_empty() || (names.len() > 1 && names.len() != nz) {
-        return Err(FormatError::field(path, "data file", format!("{} files for {nz} slices", names.len())));
+        return Err(FormatError::field(
+            path,
+            "data file",
+            format!("{} files for {nz} slices", names.len()),
+        ));
     }
     for n in &names {
         if Path::new(n).is_absolute() || n.split(['/', '\\']).any(|c| c == "..") {
-            return Err(FormatError::field(path, "data file", format!("`{n}` points outside the header's folder")));
+            return Err(FormatError::field(
+                path,
+                "data file",
+                format!("`{n}` points outside the header's folder"),
+            ));
         }
     }
     Ok(names)
@@ -217,12 +337,22 @@ fn format_pattern(pat: &str, v: i64) -> Result<String, String> {
     let rest = &pat[start + 1..];
     let dpos = rest.find('d').ok_or("only %d patterns are supported")?;
     let spec = &rest[..dpos];
-    let width: usize = if spec.is_empty() { 0 } else { spec.trim_start_matches('0').parse().map_err(|_| format!("bad width `{spec}`"))? };
+    let width: usize = if spec.is_empty() {
+        0
+    } else {
+        spec.trim_start_matches('0')
+            .parse()
+            .map_err(|_| format!("bad width `{spec}`"))?
+    };
     if width > 32 {
         return Err(format!("width {width} too large"));
     }
     let zero = spec.starts_with('0');
-    let num = if zero { format!("{v:0width$}") } else { format!("{v:width$}") };
+    let num = if zero {
+        format!("{v:0width$}")
+    } else {
+        format!("{v:width$}")
+    };
     Ok(format!("{}{}{}", &pat[..start], num, &rest[dpos + 1..]))
 }
 

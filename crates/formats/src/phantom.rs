@@ -4,7 +4,7 @@
 //! is at low y and the top of the head at high z. The phantom fills a 230 mm cube whatever its dimensions.
 //! Structures: air (−1000 HU), scalp and face soft tissue (40 HU), skull and mandible (cortical bone, 1200 HU),
 //! cervical spine (800 HU), brain (grey/white 30–40 HU), ventricles (CSF, 5 HU), eyes (10 HU) and contrast-filled
-//! arteries (carotids and a circle of Willis, 350 HU). Edges are smoothed over about 1.5 voxels.
+//! arteries (carotids and a circle of Willis, 350 HU). Edges are smoothed over about 2.5 voxels.
 
 use crate::{FormatError, LoadReport, Progress, ReadOptions};
 use brickcast_volume::{BrickedVolumeBuilder, Mat3, Mat4, ValueEncoding, Volume};
@@ -30,7 +30,13 @@ pub fn parse_demo_dims(input: &str) -> Result<[usize; 3], FormatError> {
         return Ok(DEFAULT_DIMS);
     };
     let parts: Vec<&str> = spec.split('x').collect();
-    let bad = || FormatError::field(Path::new(input), "demo size", format!("`{spec}` is not XxYxZ with sizes 2..=4096"));
+    let bad = || {
+        FormatError::field(
+            Path::new(input),
+            "demo size",
+            format!("`{spec}` is not XxYxZ with sizes 2..=4096"),
+        )
+    };
     if parts.len() != 3 {
         return Err(bad());
     }
@@ -47,7 +53,11 @@ pub fn parse_demo_dims(input: &str) -> Result<[usize; 3], FormatError> {
 /// Signed, roughly normalized distance outside an axis-aligned ellipsoid (negative inside), in units of its radii.
 #[inline]
 fn ellipsoid(p: [f64; 3], c: [f64; 3], r: [f64; 3]) -> f64 {
-    let q = [(p[0] - c[0]) / r[0], (p[1] - c[1]) / r[1], (p[2] - c[2]) / r[2]];
+    let q = [
+        (p[0] - c[0]) / r[0],
+        (p[1] - c[1]) / r[1],
+        (p[2] - c[2]) / r[2],
+    ];
     (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() - 1.0
 }
 
@@ -56,15 +66,17 @@ fn ellipsoid(p: [f64; 3], c: [f64; 3], r: [f64; 3]) -> f64 {
 fn capsule(p: [f64; 3], a: [f64; 3], b: [f64; 3], radius: f64) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-    let t = ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / (ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2])).clamp(0.0, 1.0);
+    let t = ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2])
+        / (ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]))
+        .clamp(0.0, 1.0);
     let d = [ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]];
     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - radius
 }
 
 /// The phantom's value in HU at normalized position `p ∈ [-1, 1]³`; `h` is one voxel in normalized units.
 pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
-    // Coverage of a shape from its signed distance (normalized units), smoothed over ~1.5 voxels.
-    let cover = |d: f64| (0.5 - d / (1.5 * h)).clamp(0.0, 1.0);
+    // Coverage of a shape from its signed distance (normalized units), smoothed over ~2.5 voxels.
+    let cover = |d: f64| (0.5 - d / (2.5 * h)).clamp(0.0, 1.0);
     let mut v = HU_AIR;
     let mut paint = |d: f64, hu: f64| {
         let s = cover(d);
@@ -78,34 +90,99 @@ pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
     let rmin = 0.72;
     // Scalp and face.
     paint(ellipsoid(p, head_c, head_r) * rmin, HU_SOFT);
-    paint(ellipsoid(p, [0.0, -0.84, -0.05], [0.07, 0.12, 0.16]) * 0.07, HU_SOFT); // nose
-    paint(ellipsoid(p, [0.0, 0.05, -0.62], [0.55, 0.62, 0.3]) * 0.3, HU_SOFT); // jaw and neck tissue
-    paint(capsule(p, [0.0, 0.25, -1.2], [0.0, 0.25, -0.5], 0.28), HU_SOFT); // neck
-    // Skull: a shell above the skull base, with holes for the orbits.
+    paint(
+        ellipsoid(p, [0.0, -0.84, -0.05], [0.07, 0.12, 0.16]) * 0.07,
+        HU_SOFT,
+    ); // nose
+    paint(
+        ellipsoid(p, [0.0, 0.05, -0.62], [0.55, 0.62, 0.3]) * 0.3,
+        HU_SOFT,
+    ); // jaw and neck tissue
+    paint(
+        capsule(p, [0.0, 0.25, -1.2], [0.0, 0.25, -0.5], 0.28),
+        HU_SOFT,
+    ); // neck
+       // Skull: a shell above the skull base, with holes for the orbits and the nose.
     let outer = ellipsoid(p, head_c, scale(head_r, 0.95)) * rmin;
     let inner = ellipsoid(p, head_c, scale(head_r, 0.87)) * rmin;
-    let base = -0.3 - p[2];
+    let base = -0.34 - p[2];
     let orbit_l = ellipsoid(p, [0.28, -0.7, 0.02], [0.15, 0.2, 0.13]) * 0.13;
     let orbit_r = ellipsoid(p, [-0.28, -0.7, 0.02], [0.15, 0.2, 0.13]) * 0.13;
-    let skull = outer.max(-inner).max(base).max(-orbit_l).max(-orbit_r);
-    paint(skull, HU_BONE + 150.0 * (p[2] * 9.0).sin() * (p[0] * 7.0).cos());
-    // Mandible: a thick arc of bone below the face.
-    let jaw = {
-        let q = [p[0] / 0.42, (p[1] + 0.1) / 0.55, 0.0];
-        let ring = ((q[0] * q[0] + q[1] * q[1]).sqrt() - 1.0).abs() * 0.42 - 0.05;
-        ring.max((p[2] + 0.55).abs() - 0.06).max(p[1] + 0.05)
+    let nasal = ellipsoid(p, [0.0, -0.75, -0.2], [0.07, 0.2, 0.11]) * 0.07;
+    let skull = outer
+        .max(-inner)
+        .max(base)
+        .max(-orbit_l)
+        .max(-orbit_r)
+        .max(-nasal);
+    paint(
+        skull,
+        HU_BONE + 40.0 * (p[2] * 9.0).sin() * (p[0] * 7.0).cos(),
+    );
+    // Face bones: upper jaw (maxilla) arc, cheekbones (zygomatic arches), and the mandible (body and rami).
+    let bone_r = 0.045;
+    let mut face = f64::INFINITY;
+    let chain = |pts: &[[f64; 3]], r: f64| {
+        pts.windows(2)
+            .map(|w| capsule(p, w[0], w[1], r))
+            .fold(f64::INFINITY, f64::min)
     };
-    paint(jaw, HU_BONE);
+    for sx in [-1.0, 1.0] {
+        face = face.min(chain(
+            &[
+                [0.0, -0.64, -0.42],
+                [sx * 0.22, -0.56, -0.4],
+                [sx * 0.34, -0.3, -0.38],
+            ],
+            bone_r,
+        ));
+        face = face.min(chain(
+            &[
+                [sx * 0.36, -0.6, -0.12],
+                [sx * 0.6, -0.35, -0.14],
+                [sx * 0.64, -0.05, -0.16],
+            ],
+            0.035,
+        ));
+        face = face.min(chain(
+            &[
+                [0.0, -0.62, -0.66],
+                [sx * 0.25, -0.5, -0.62],
+                [sx * 0.4, -0.15, -0.58],
+                [sx * 0.44, -0.05, -0.3],
+            ],
+            bone_r,
+        ));
+    }
+    paint(face, HU_BONE);
     // Cervical spine.
-    paint(capsule(p, [0.0, 0.33, -1.2], [0.0, 0.3, -0.35], 0.09), 800.0);
+    paint(
+        capsule(p, [0.0, 0.33, -1.2], [0.0, 0.3, -0.35], 0.09),
+        800.0,
+    );
     // Brain with grey/white texture, ventricles.
     let brain = ellipsoid(p, [0.0, 0.0, 0.02], scale(head_r, 0.85)) * rmin;
-    paint(brain.max(base - 0.02), 30.0 + 8.0 * ((p[0] * 23.0).sin() * (p[1] * 19.0).sin() * (p[2] * 17.0).sin()));
-    paint(ellipsoid(p, [0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06, 5.0);
-    paint(ellipsoid(p, [-0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06, 5.0);
+    paint(
+        brain.max(base - 0.02),
+        30.0 + 8.0 * ((p[0] * 23.0).sin() * (p[1] * 19.0).sin() * (p[2] * 17.0).sin()),
+    );
+    paint(
+        ellipsoid(p, [0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06,
+        5.0,
+    );
+    paint(
+        ellipsoid(p, [-0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06,
+        5.0,
+    );
     // Eyes.
-    paint(ellipsoid(p, [0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11, 10.0);
-    paint(ellipsoid(p, [-0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11, 10.0);
+    paint(
+        ellipsoid(p, [0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11,
+        10.0,
+    );
+    paint(
+        ellipsoid(p, [-0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11,
+        10.0,
+    );
     // Contrast-filled arteries: carotids rising to a ring (circle of Willis) and two middle cerebral arteries.
     let r = 0.018;
     let mut vessel = capsule(p, [0.2, 0.05, -1.2], [0.14, 0.02, -0.25], r);
@@ -121,7 +198,10 @@ pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
     paint(vessel, HU_VESSEL);
     // Deterministic acquisition noise, ±6 HU, where there is tissue.
     if v > -900.0 {
-        let mut x = seed ^ (p[0].to_bits().rotate_left(17)) ^ (p[1].to_bits().rotate_left(31)) ^ p[2].to_bits();
+        let mut x = seed
+            ^ (p[0].to_bits().rotate_left(17))
+            ^ (p[1].to_bits().rotate_left(31))
+            ^ p[2].to_bits();
         x ^= x >> 33;
         x = x.wrapping_mul(0xff51afd7ed558ccd);
         x ^= x >> 33;
@@ -131,7 +211,10 @@ pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
 }
 
 /// Stored values are `HU + 1024`, clamped to 12 bits.
-pub const ENCODING: ValueEncoding = ValueEncoding { slope: 1.0, intercept: -1024.0 };
+pub const ENCODING: ValueEncoding = ValueEncoding {
+    slope: 1.0,
+    intercept: -1024.0,
+};
 
 /// Voxel spacing of a phantom of `dims` voxels, in mm.
 pub fn spacing(dims: [usize; 3]) -> [f64; 3] {
@@ -146,9 +229,14 @@ pub fn world_from_voxel(dims: [usize; 3]) -> Mat4 {
 }
 
 /// Generates the phantom.
-pub fn generate(dims: [usize; 3], limit_bytes: u64, progress: Progress<'_>) -> Result<Volume, FormatError> {
+pub fn generate(
+    dims: [usize; 3],
+    limit_bytes: u64,
+    progress: Progress<'_>,
+) -> Result<Volume, FormatError> {
     let path = Path::new("demo");
-    let mut b = BrickedVolumeBuilder::new(dims, limit_bytes).map_err(|e| FormatError::volume(path, e))?;
+    let mut b =
+        BrickedVolumeBuilder::new(dims, limit_bytes).map_err(|e| FormatError::volume(path, e))?;
     let done = AtomicU64::new(0);
     let h = 2.0 / (dims.iter().copied().max().unwrap_or(2) as f64 - 1.0).max(1.0);
     let norm = |i: usize, n: usize| 2.0 * i as f64 / (n as f64 - 1.0).max(1.0) - 1.0;
@@ -158,22 +246,37 @@ pub fn generate(dims: [usize; 3], limit_bytes: u64, progress: Progress<'_>) -> R
             let py = norm(y, dims[1]);
             for x in 0..dims[0] {
                 let hu = hu_at([norm(x, dims[0]), py, pz], h, 0x5eed);
-                w.values[y * dims[0] + x] = (hu - ENCODING.intercept).round().clamp(0.0, 4095.0) as u16;
+                w.values[y * dims[0] + x] =
+                    (hu - ENCODING.intercept).round().clamp(0.0, 4095.0) as u16;
             }
         }
         progress(done.fetch_add(1, Ordering::Relaxed) + 1, dims[2] as u64);
         Ok(())
     })
     .expect("infallible fill");
-    let mut v = Volume::new(b.finish(), spacing(dims), world_from_voxel(dims), ENCODING).map_err(|e| FormatError::volume(path, e))?;
+    let mut v = Volume::new(b.finish(), spacing(dims), world_from_voxel(dims), ENCODING)
+        .map_err(|e| FormatError::volume(path, e))?;
     v.metadata.modality = Some("CT".into());
     v.metadata.description = Some("brickcast procedural head phantom".into());
     Ok(v)
 }
 
-pub(crate) fn load(dims: [usize; 3], opts: &ReadOptions, progress: Progress<'_>) -> Result<(Volume, LoadReport), FormatError> {
+pub(crate) fn load(
+    dims: [usize; 3],
+    opts: &ReadOptions,
+    progress: Progress<'_>,
+) -> Result<(Volume, LoadReport), FormatError> {
     let v = generate(dims, opts.limit_bytes, progress)?;
-    Ok((v, LoadReport { format: "phantom".into(), dtype: "u16".into(), rescale: [1.0, -1024.0], files_read: 0, ..Default::default() }))
+    Ok((
+        v,
+        LoadReport {
+            format: "phantom".into(),
+            dtype: "u16".into(),
+            rescale: [1.0, -1024.0],
+            files_read: 0,
+            ..Default::default()
+        },
+    ))
 }
 
 #[cfg(test)]
@@ -183,7 +286,10 @@ mod tests {
     #[test]
     fn demo_dims_parse() {
         assert_eq!(parse_demo_dims("demo").unwrap(), [256, 256, 256]);
-        assert_eq!(parse_demo_dims("demo:512x512x1200").unwrap(), [512, 512, 1200]);
+        assert_eq!(
+            parse_demo_dims("demo:512x512x1200").unwrap(),
+            [512, 512, 1200]
+        );
         assert!(parse_demo_dims("demo:0x1x1").is_err());
         assert!(parse_demo_dims("demo:12x12").is_err());
     }

@@ -5,18 +5,46 @@ use crate::util::read_file;
 use crate::{FormatError, LoadReport, RawSpec, ReadOptions};
 use std::path::Path;
 
-pub(crate) fn load(path: &Path, spec: &RawSpec, opts: &ReadOptions) -> Result<(brickcast_volume::Volume, LoadReport), FormatError> {
+pub(crate) fn load(
+    path: &Path,
+    spec: &RawSpec,
+    opts: &ReadOptions,
+) -> Result<(brickcast_volume::Volume, LoadReport), FormatError> {
     let len = crate::convert::checked_data_len(path, spec.dims, spec.sample, opts)?;
     let data = read_file(path, opts.limit_bytes)?;
     if data.len() != len {
         return Err(FormatError::field(
             path,
             "--raw-dims",
-            format!("{:?} of {} need {len} bytes, the file has {}", spec.dims, spec.sample.name(), data.len()),
+            format!(
+                "{:?} of {} need {len} bytes, the file has {}",
+                spec.dims,
+                spec.sample.name(),
+                data.len()
+            ),
         ));
     }
     let spacing = check_spacing(path, "--spacing", opts.spacing.unwrap_or([1.0; 3]))?;
     let wfv = crate::convert::axis_aligned(spacing, [0.0; 3]);
-    let vol = volume_from_samples(path, &data, spec.sample, spec.big_endian, spec.dims, [1.0, 0.0], spacing, wfv, opts)?;
-    Ok((vol, LoadReport { format: "raw".into(), dtype: spec.sample.name().into(), rescale: [1.0, 0.0], files_read: 1, ..Default::default() }))
+    let vol = volume_from_samples(
+        path,
+        &data,
+        spec.sample,
+        spec.big_endian,
+        spec.dims,
+        [1.0, 0.0],
+        spacing,
+        wfv,
+        opts,
+    )?;
+    Ok((
+        vol,
+        LoadReport {
+            format: "raw".into(),
+            dtype: spec.sample.name().into(),
+            rescale: [1.0, 0.0],
+            files_read: 1,
+            ..Default::default()
+        },
+    ))
 }

@@ -11,20 +11,32 @@ pub(crate) fn read_file(path: &Path, limit: u64) -> Result<Vec<u8>, FormatError>
         return Err(FormatError::field(
             path,
             "file size",
-            format!("{} bytes, over the allocation limit of {limit} bytes", meta.len()),
+            format!(
+                "{} bytes, over the allocation limit of {limit} bytes",
+                meta.len()
+            ),
         ));
     }
     std::fs::read(path).map_err(|e| FormatError::io(path, e))
 }
 
 /// Inflates gzip (`gzip == true`) or zlib data, producing at most `max_out` bytes; more is an error.
-pub(crate) fn inflate(path: &Path, data: &[u8], gzip: bool, max_out: usize) -> Result<Vec<u8>, FormatError> {
+pub(crate) fn inflate(
+    path: &Path,
+    data: &[u8],
+    gzip: bool,
+    max_out: usize,
+) -> Result<Vec<u8>, FormatError> {
     let mut out = Vec::with_capacity(max_out.min(1 << 30));
     let cap = max_out as u64 + 1;
     let res = if gzip {
-        flate2::read::MultiGzDecoder::new(data).take(cap).read_to_end(&mut out)
+        flate2::read::MultiGzDecoder::new(data)
+            .take(cap)
+            .read_to_end(&mut out)
     } else {
-        flate2::read::ZlibDecoder::new(data).take(cap).read_to_end(&mut out)
+        flate2::read::ZlibDecoder::new(data)
+            .take(cap)
+            .read_to_end(&mut out)
     };
     res.map_err(|e| FormatError::field(path, "compressed data", format!("cannot inflate: {e}")))?;
     if out.len() > max_out {
@@ -43,15 +55,24 @@ pub(crate) fn is_gzip(data: &[u8]) -> bool {
 }
 
 /// Parses `n` whitespace-separated numbers.
-pub(crate) fn parse_numbers<const N: usize>(path: &Path, field: &str, s: &str) -> Result<[f64; N], FormatError> {
+pub(crate) fn parse_numbers<const N: usize>(
+    path: &Path,
+    field: &str,
+    s: &str,
+) -> Result<[f64; N], FormatError> {
     let v: Vec<f64> = s
         .split(|c: char| c.is_whitespace() || c == ',')
         .filter(|t| !t.is_empty())
         .map(|t| t.parse::<f64>())
         .collect::<Result<_, _>>()
         .map_err(|e| FormatError::field(path, field, format!("`{s}`: {e}")))?;
-    v.try_into()
-        .map_err(|v: Vec<f64>| FormatError::field(path, field, format!("`{s}`: expected {N} numbers, found {}", v.len())))
+    v.try_into().map_err(|v: Vec<f64>| {
+        FormatError::field(
+            path,
+            field,
+            format!("`{s}`: expected {N} numbers, found {}", v.len()),
+        )
+    })
 }
 
 /// Parses three positive integer dimensions.
@@ -64,10 +85,20 @@ pub(crate) fn parse_dims(path: &Path, field: &str, s: &str) -> Result<[usize; 3]
     let d: [usize; 3] = match v.len() {
         3 => [v[0], v[1], v[2]],
         2 => [v[0], v[1], 1],
-        n => return Err(FormatError::field(path, field, format!("`{s}`: expected 3 sizes, found {n}"))),
+        n => {
+            return Err(FormatError::field(
+                path,
+                field,
+                format!("`{s}`: expected 3 sizes, found {n}"),
+            ))
+        }
     };
     if d.contains(&0) {
-        return Err(FormatError::field(path, field, format!("`{s}`: a size is zero")));
+        return Err(FormatError::field(
+            path,
+            field,
+            format!("`{s}`: a size is zero"),
+        ));
     }
     Ok(d)
 }

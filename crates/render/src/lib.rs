@@ -1,1 +1,400 @@
-//! placeholder
+//! The renderer of brickcast: the paper's brick-wise ray caster with every acceleration switchable, and the
+//! plain reference renderer that defines the right image.
+//!
+//! ```no_run
+//! use brickcast_render::{Camera, Renderer, RenderOptions, TransferFunction};
+//! # fn demo(volume: &brickcast_volume::Volume) {
+//! let mut r = Renderer::new(volume);
+//! r.prepare(&TransferFunction::preset("ct-bone").unwrap(), 0.5, brickcast_accel::ClassifyMode::Post);
+//! let frame = r.render(&Camera::new(512, 512), &RenderOptions::default());
+//! let rgba: Vec<u8> = frame.image.to_rgba8();
+//! # }
+//! ```
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod camera;
+pub mod gradient;
+mod kernel;
+mod raycast;
+mod reference;
+pub mod tf;
+
+use brickcast_accel::projection::{self, ZBuffer};
+use brickcast_accel::{order, AccelBytes, BrickStats, Cic, Classification, ClassifyMode};
+use brickcast_volume::{Addressing, Volume, BRICK};
+pub use camera::{Camera, RayFrame, Zoom};
+pub use gradient::GradientFilter;
+use kernel::{Kernel, ShadeParams};
+use std::collections::HashMap;
+use std::sync::Mutex;
+use std::time::Instant;
+pub use tf::{Lut, TransferFunction};
+
+/// Which transparent regions are skipped (the paper's Figure 10 columns).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Skip {
+    /// Nothing skipped (all bricks processed).
+    None,
+    /// Transparent bricks removed (TBR).
+    Bricks,
+    /// TBR plus octree projection and transparent octree nodes (OPR).
+    Octree,
+    /// TBR + OPR + cell invisibility cache (CIC).
+    All,
+}
+
+/// Gradient caching scheme (the paper's Figure 8).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GradientCache {
+    /// Every sample computes its eight corner gradients.
+    None,
+    /// Gradients kept while a ray stays in one cell.
+    Cell,
+    /// Gradients kept for the brick being processed (33³ per thread).
+    Brick,
+}
+
+/// Per-frame options that do not change the classification.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderOptions {
+    /// Gradient filter.
+    pub gradient: GradientFilter,
+    /// Blinn–Phong shading on or off.
+    pub shading: bool,
+    /// Skipping of transparent regions.
+    pub skip: Skip,
+    /// Gradient caching.
+    pub gradient_cache: GradientCache,
+    /// Threads (None = all cores of the global pool).
+    pub threads: Option<usize>,
+    /// Early ray termination threshold on accumulated opacity.
+    pub ert: f32,
+    /// Image tile edge, pixels.
+    pub tile: usize,
+    /// Jitter seed (None = no jitter).
+    pub jitter: Option<u64>,
+    /// Use the reference renderer instead (single-threaded, nothing skipped or cached).
+    pub reference: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            gradient: GradientFilter::Neumann,
+            shading: true,
+            skip: Skip::All,
+            gradient_cache: GradientCache::Brick,
+            threads: None,
+            ert: 0.99,
+            tile: 32,
+            jitter: None,
+            reference: false,
+        }
+    }
+}
+
+/// What a frame did (DESIGN.md §7).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct Counters {
+    /// Pixels.
+    pub rays: u64,
+    /// Rays that entered the volume and were traced.
+    pub rays_traced: u64,
+    /// Samples resampled and classified.
+    pub samples_taken: u64,
+    /// Of those, samples with non-zero opacity.
+    pub samples_visible: u64,
+    /// Samples skipped in transparent bricks.
+    pub skipped_brick: u64,
+    /// Samples before the first depth of the octree projection (whole rays where no node projects).
+    pub skipped_projection: u64,
+    /// Samples skipped in transparent octree nodes inside visible bricks.
+    pub skipped_octree: u64,
+    /// Samples skipped by the cell invisibility cache (including the test that set a bit).
+    pub skipped_cic: u64,
+    /// CIC bits set in this frame.
+    pub cic_marked: u64,
+    /// Gradients computed at grid points.
+    pub gradients_computed: u64,
+    /// Gradients taken from a cache.
+    pub gradients_cached: u64,
+    /// Brick passes (a tile processing one brick).
+    pub bricks_visited: u64,
+    /// Seconds in pre-rendering (brick list, octree projection).
+    pub prerender_s: f64,
+    /// Seconds in rendering.
+    pub render_s: f64,
+}
+
+impl Counters {
+    fn add(&mut self, o: &Counters) {
+        self.rays += o.rays;
+        self.rays_traced += o.rays_traced;
+        self.samples_taken += o.samples_taken;
+        self.samples_visible += o.samples_visible;
+        self.skipped_brick += o.skipped_brick;
+        self.skipped_projection += o.skipped_projection;
+        self.skipped_octree += o.skipped_octree;
+        self.skipped_cic += o.skipped_cic;
+        self.cic_marked += o.cic_marked;
+        self.gradients_computed += o.gradients_computed;
+        self.gradients_cached += o.gradients_cached;
+        self.bricks_visited += o.bricks_visited;
+    }
+}
+
+/// An RGBA image of premultiplied colour (over black), `f32` per channel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Pixels, row-major, top row first.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+impl Image {
+    /// 8-bit RGBA, colour premultiplied (as composited over black), alpha as accumulated.
+    pub fn to_rgba8(&self) -> Vec<u8> {
+        let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+        self.pixels
+            .iter()
+            .flat_map(|p| [q(p[0]), q(p[1]), q(p[2]), q(p[3])])
+            .collect()
+    }
+    /// Largest difference between two images' 8-bit channels.
+    pub fn max_diff_u8(&self, o: &Image) -> u8 {
+        self.to_rgba8()
+            .iter()
+            .zip(o.to_rgba8())
+            .map(|(a, b)| a.abs_diff(b))
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// One rendered frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// The picture.
+    pub image: Image,
+    /// What it took.
+    pub counters: Counters,
+    /// The zoom factor in effect (pixels per voxel).
+    pub zoom: f64,
+}
+
+/// What a TF change cost.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ClassifyReport {
+    /// Seconds to rebuild the lookup table and classify every brick's octree.
+    pub seconds: f64,
+    /// Bricks that may hold visible data.
+    pub visible_bricks: usize,
+    /// Bricks whose CIC was reset.
+    pub cic_reset: usize,
+}
+
+struct ClassState {
+    lut: Lut,
+    class: Classification,
+}
+
+/// A volume ready to render: pre-processed once (statistics), classified per transfer function.
+pub struct Renderer<'v> {
+    volume: &'v Volume,
+    addr: Addressing,
+    stats: BrickStats,
+    state: Option<ClassState>,
+    cic: Cic,
+    pools: Mutex<HashMap<usize, std::sync::Arc<rayon::ThreadPool>>>,
+}
+
+impl<'v> Renderer<'v> {
+    /// Pre-processing: addressing tables and per-brick statistics.
+    pub fn new(volume: &'v Volume) -> Self {
+        let stats = BrickStats::build(volume.bricks());
+        Self {
+            volume,
+            addr: Addressing::new(volume.bricks()),
+            cic: Cic::new(stats.brick_count()),
+            stats,
+            state: None,
+            pools: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The volume.
+    pub fn volume(&self) -> &Volume {
+        self.volume
+    }
+
+    /// Pre-rendering after a TF, step or mode change: lookup table, octree classification, and an incremental
+    /// CIC reset (only bricks whose range meets a value whose visibility changed).
+    pub fn prepare(
+        &mut self,
+        tf: &TransferFunction,
+        step: f32,
+        mode: ClassifyMode,
+    ) -> ClassifyReport {
+        let t = Instant::now();
+        let lut = Lut::new(tf, self.volume, step, mode, |v| self.stats.bin(v));
+        let class = Classification::new(&self.stats, &lut.table, mode);
+        let changed = match &self.state {
+            Some(old) if old.lut.mode == mode => Some(old.lut.table.changed(&lut.table)),
+            _ => None,
+        };
+        let cic_reset = self.cic.update(&self.stats, &class, changed.as_ref());
+        let visible_bricks = (0..self.stats.brick_count())
+            .filter(|&b| class.brick_visible(b))
+            .count();
+        self.state = Some(ClassState { lut, class });
+        ClassifyReport {
+            seconds: t.elapsed().as_secs_f64(),
+            visible_bricks,
+            cic_reset,
+        }
+    }
+
+    /// Bytes of every volume-proportional acceleration structure.
+    pub fn accel_bytes(&self) -> AccelBytes {
+        AccelBytes {
+            qbh: self.stats.qbh_bytes(),
+            minmax_octree: self.stats.minmax_bytes(),
+            classification: self
+                .state
+                .as_ref()
+                .map(|s| s.class.bytes())
+                .unwrap_or((self.stats.brick_count() * 66) as u64),
+            cic: self.cic.bytes(),
+        }
+    }
+
+    /// Number of CIC cells currently marked invisible.
+    pub fn cic_marked(&self) -> u64 {
+        self.cic.marked()
+    }
+
+    fn pool(&self, n: usize) -> std::sync::Arc<rayon::ThreadPool> {
+        let mut pools = self.pools.lock().expect("pool map");
+        pools
+            .entry(n)
+            .or_insert_with(|| {
+                std::sync::Arc::new(
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(n)
+                        .build()
+                        .expect("thread pool"),
+                )
+            })
+            .clone()
+    }
+
+    /// Renders one frame.
+    ///
+    /// # Panics
+    /// When [`Renderer::prepare`] was not called.
+    pub fn render(&self, camera: &Camera, opts: &RenderOptions) -> Frame {
+        let state = self
+            .state
+            .as_ref()
+            .expect("prepare() must be called before render()");
+        let t_pre = Instant::now();
+        let frame = RayFrame::new(camera, self.volume);
+        let dims = self.volume.dims().map(|d| d as i32);
+        let f32m = |m: [[f64; 3]; 3]| m.map(|r| r.map(|v| v as f32));
+        let shade = opts.shading.then(|| ShadeParams {
+            n: f32m(frame.normal_from_gradient.m),
+            light: frame.light.map(|v| v as f32),
+            ka: state.lut.shading.ambient,
+            kd: state.lut.shading.diffuse,
+            ks: state.lut.shading.specular,
+            shininess: state.lut.shading.shininess,
+        });
+        let kernel = Kernel {
+            data: self.volume.bricks().data(),
+            addr: &self.addr,
+            dims,
+            lut: &state.lut,
+            filter: opts.gradient,
+            shade,
+            step: state.lut.step,
+            ert: opts.ert,
+            dir: frame.dir.map(|v| v as f32),
+        };
+        let mut counters = Counters::default();
+        let pixels = if opts.reference {
+            counters.prerender_s = t_pre.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let px = reference::render(&kernel, &frame, opts, &mut counters);
+            counters.render_s = t.elapsed().as_secs_f64();
+            px
+        } else {
+            let counts = self.volume.bricks().brick_counts();
+            let brick_t = frame.projection.template(BRICK as f64);
+            let (w, h) = (frame.width, frame.height);
+            let skip = opts.skip != Skip::None;
+            let bricks: Vec<(u32, projection::Rect)> = order::front_to_back(counts, frame.dir)
+                .filter(|&b| !skip || state.class.brick_visible(b))
+                .filter_map(|b| {
+                    let bc = [
+                        b % counts[0],
+                        (b / counts[0]) % counts[1],
+                        b / (counts[0] * counts[1]),
+                    ];
+                    let (mut r, _) =
+                        brick_t.place(frame.projection.apply(bc.map(|c| (c * BRICK) as f64)), w, h);
+                    // One pixel of slack: a ray is tested against a brick it might touch, never missed.
+                    r = projection::Rect {
+                        x0: (r.x0 - 1).max(0),
+                        y0: (r.y0 - 1).max(0),
+                        x1: (r.x1 + 1).min(w as i32 - 1),
+                        y1: (r.y1 + 1).min(h as i32 - 1),
+                    };
+                    (!r.is_empty()).then_some((b as u32, r))
+                })
+                .collect();
+            let zbuf = matches!(opts.skip, Skip::Octree | Skip::All).then(|| {
+                let mut z = ZBuffer::new(w, h);
+                projection::project(
+                    &state.class,
+                    counts,
+                    bricks.iter().map(|b| b.0 as usize),
+                    &frame.projection,
+                    &mut z,
+                );
+                z
+            });
+            let plan = raycast::FramePlan {
+                bricks,
+                zbuf,
+                class: &state.class,
+                cic: &self.cic,
+                brick_counts: counts,
+            };
+            counters.prerender_s = t_pre.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let px = match opts.threads {
+                Some(n) => self
+                    .pool(n.max(1))
+                    .install(|| raycast::render(&kernel, &frame, &plan, opts, &mut counters)),
+                None => raycast::render(&kernel, &frame, &plan, opts, &mut counters),
+            };
+            counters.render_s = t.elapsed().as_secs_f64();
+            px
+        };
+        Frame {
+            image: Image {
+                width: frame.width,
+                height: frame.height,
+                pixels,
+            },
+            counters,
+            zoom: frame.zoom,
+        }
+    }
+}

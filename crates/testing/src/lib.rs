@@ -14,7 +14,10 @@ pub fn data_dir() -> Option<PathBuf> {
         return Some(root.canonicalize().unwrap_or(root));
     }
     if std::env::var_os("CI").is_some() {
-        panic!("CI is set but {} is missing: real-data tests must run in CI", root.display());
+        panic!(
+            "CI is set but {} is missing: real-data tests must run in CI",
+            root.display()
+        );
     }
     eprintln!("SKIP: {} not found; real-data test skipped", root.display());
     None
@@ -31,11 +34,19 @@ pub fn volume_from_fn(dims: [usize; 3], f: impl Fn(f64, f64, f64) -> f64 + Sync)
     b.fill_slices::<(), _>(|w| {
         for y in 0..dims[1] {
             for x in 0..dims[0] {
-                w.values[y * dims[0] + x] = f(x as f64, y as f64, w.z as f64).round().clamp(0.0, 65535.0) as u16;
+                w.values[y * dims[0] + x] = f(x as f64, y as f64, w.z as f64)
+                    .round()
+                    .clamp(0.0, 65535.0) as u16;
             }
         }
         Ok(())
     })
     .expect("infallible");
-    Volume::new(b.finish(), [1.0; 3], Mat4::identity(), ValueEncoding::identity()).expect("valid test volume")
+    Volume::new(
+        b.finish(),
+        [1.0; 3],
+        Mat4::identity(),
+        ValueEncoding::identity(),
+    )
+    .expect("valid test volume")
 }

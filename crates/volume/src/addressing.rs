@@ -26,7 +26,10 @@ impl Addressing {
     /// # Panics
     /// If the storage has more than `u32::MAX` voxels (readers reject such volumes through the allocation limit).
     pub fn new(v: &BrickedVolume) -> Self {
-        assert!(v.data().len() <= u32::MAX as usize, "storage too large for 32-bit addressing");
+        assert!(
+            v.data().len() <= u32::MAX as usize,
+            "storage too large for 32-bit addressing"
+        );
         let [bx, by, _] = v.brick_counts();
         let dims = v.dims();
         let counts = v.brick_counts();

@@ -60,7 +60,11 @@ impl BrickedVolume {
     #[inline]
     pub fn voxel(&self, p: [usize; 3]) -> u16 {
         debug_assert!(p[0] < self.dims[0] && p[1] < self.dims[1] && p[2] < self.dims[2]);
-        let b = self.brick_index([p[0] >> BRICK_SHIFT, p[1] >> BRICK_SHIFT, p[2] >> BRICK_SHIFT]);
+        let b = self.brick_index([
+            p[0] >> BRICK_SHIFT,
+            p[1] >> BRICK_SHIFT,
+            p[2] >> BRICK_SHIFT,
+        ]);
         let m = BRICK - 1;
         self.data[b * BRICK_VOXELS + (((p[2] & m) * BRICK + (p[1] & m)) * BRICK + (p[0] & m))]
     }
@@ -178,7 +182,10 @@ impl BrickedVolumeBuilder {
         let range = self
             .data
             .par_chunks(1 << 16)
-            .map(|c| c.iter().fold((u16::MAX, 0u16), |(lo, hi), &v| (lo.min(v), hi.max(v))))
+            .map(|c| {
+                c.iter()
+                    .fold((u16::MAX, 0u16), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+            })
             .reduce(|| (u16::MAX, 0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
         BrickedVolume {
             dims: self.dims,
@@ -190,7 +197,13 @@ impl BrickedVolumeBuilder {
 }
 
 /// Writes slice `zl` of a brick layer, replicating the last column and row into the x and y padding.
-fn scatter_slice(layer: &mut [u16], zl: usize, slice: &[u16], [nx, ny]: [usize; 2], [bx, by]: [usize; 2]) {
+fn scatter_slice(
+    layer: &mut [u16],
+    zl: usize,
+    slice: &[u16],
+    [nx, ny]: [usize; 2],
+    [bx, by]: [usize; 2],
+) {
     for ybrick in 0..by {
         for xbrick in 0..bx {
             let base = (ybrick * bx + xbrick) * BRICK_VOXELS + zl * BRICK * BRICK;

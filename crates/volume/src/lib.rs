@@ -161,7 +161,9 @@ mod tests {
 
     #[test]
     fn volume_rejects_bad_spacing() {
-        let b = BrickedVolumeBuilder::new([2, 2, 2], u64::MAX).unwrap().finish();
+        let b = BrickedVolumeBuilder::new([2, 2, 2], u64::MAX)
+            .unwrap()
+            .finish();
         let e = Volume::new(
             b,
             [1.0, 0.0, 1.0],

@@ -1,0 +1,283 @@
+//! The INPUT argument and reader options shared by every command, and `info`'s report.
+
+use anyhow::{bail, Result};
+use brickcast_accel::AccelBytes;
+use brickcast_formats::{LoadReport, RawSpec, ReadOptions, SampleType};
+use brickcast_volume::Volume;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::io::IsTerminal;
+
+#[derive(Args, Clone)]
+pub(crate) struct InputArgs {
+    /// A DICOM folder or file, .nii/.nii.gz, .nrrd/.nhdr, .mha/.mhd, a raw file (with --raw-dims), or `demo` /
+    /// `demo:XxYxZ` for the built-in phantom.
+    #[arg(default_value = "demo")]
+    pub input: String,
+    /// DICOM: which series (as listed by `info`; default: the one with the most slices).
+    #[arg(long)]
+    pub series: Option<usize>,
+    /// DICOM: refuse variable slice spacing instead of resampling it.
+    #[arg(long)]
+    pub no_resample: bool,
+    /// Raw input: dimensions X,Y,Z.
+    #[arg(long, value_parser = parse_dims3)]
+    pub raw_dims: Option<[usize; 3]>,
+    /// Raw input: sample type (u8, i8, u16, i16, u32, i32, f32, f64).
+    #[arg(long, default_value = "u16")]
+    pub raw_type: String,
+    /// Raw input: byte order (little or big).
+    #[arg(long, default_value = "little")]
+    pub raw_endian: String,
+    /// Voxel spacing SX,SY,SZ in mm (overrides the file's; for raw input).
+    #[arg(long, value_parser = parse_spacing)]
+    pub spacing: Option<[f64; 3]>,
+    /// Largest volume to allocate, in MiB.
+    #[arg(long, default_value_t = brickcast_formats::DEFAULT_LIMIT_BYTES >> 20)]
+    pub max_mib: u64,
+}
+
+fn parse_dims3(s: &str) -> Result<[usize; 3], String> {
+    let v: Vec<usize> = s
+        .split(',')
+        .map(|t| t.trim().parse::<usize>().map_err(|e| format!("`{t}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if *x > 0 && *y > 0 && *z > 0 => Ok([*x, *y, *z]),
+        _ => Err(format!("`{s}` is not X,Y,Z with positive sizes")),
+    }
+}
+
+fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|e| format!("`{t}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if [x, y, z].iter().all(|v| v.is_finite() && **v > 0.0) => Ok([*x, *y, *z]),
+        _ => Err(format!(
+            "`{s}` is not SX,SY,SZ with finite positive spacings"
+        )),
+    }
+}
+
+impl InputArgs {
+    pub(crate) fn options(&self) -> Result<ReadOptions> {
+        let raw = match self.raw_dims {
+            Some(dims) => {
+                let Some(sample) = SampleType::parse(&self.raw_type) else {
+                    bail!(
+                        "--raw-type `{}` is not one of u8, i8, u16, i16, u32, i32, f32, f64",
+                        self.raw_type
+                    )
+                };
+                let big_endian = match self.raw_endian.as_str() {
+                    "little" => false,
+                    "big" => true,
+                    o => bail!("--raw-endian `{o}` is neither little nor big"),
+                };
+                Some(RawSpec {
+                    dims,
+                    sample,
+                    big_endian,
+                })
+            }
+            None => None,
+        };
+        Ok(ReadOptions {
+            series: self.series,
+            resample: !self.no_resample,
+            raw,
+            spacing: self.spacing,
+            limit_bytes: self.max_mib.saturating_mul(1 << 20),
+        })
+    }
+
+    /// Loads the input, with a progress bar on stderr when it is a terminal.
+    pub(crate) fn load(&self) -> Result<(Volume, LoadReport)> {
+        let opts = self.options()?;
+        let bar = if std::io::stderr().is_terminal() {
+            let b = ProgressBar::new(0);
+            b.set_style(
+                ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {elapsed}")
+                    .expect("template")
+                    .progress_chars("=> "),
+            );
+            b.set_message(format!("loading {}", self.input));
+            // Only shown for loads that last: indicatif draws after the first tick.
+            b.enable_steady_tick(std::time::Duration::from_millis(500));
+            Some(b)
+        } else {
+            None
+        };
+        let progress = |done: u64, total: u64| {
+            if let Some(b) = &bar {
+                b.set_length(total);
+                b.set_position(done);
+            }
+        };
+        let r = brickcast_formats::load(&self.input, &opts, &progress);
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        Ok(r?)
+    }
+}
+
+#[derive(Serialize)]
+pub(crate) struct InfoOut {
+    pub input: String,
+    pub format: String,
+    pub modality: Option<String>,
+    pub description: Option<String>,
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub world_from_voxel: [[f64; 4]; 4],
+    pub dtype: String,
+    pub value_range: [f64; 2],
+    pub stored_range: [u16; 2],
+    pub encoding: [f64; 2],
+    pub rescale: [f64; 2],
+    pub series: Vec<brickcast_formats::SeriesInfo>,
+    pub chosen_series: Option<usize>,
+    pub files_read: usize,
+    pub files_skipped: usize,
+    pub skipped: Vec<(String, String)>,
+    pub notes: Vec<String>,
+    pub load_s: f64,
+    pub preprocess_s: f64,
+    pub bricks: [usize; 3],
+    pub brick_count: usize,
+    pub voxel_bytes: u64,
+    pub storage_bytes: u64,
+    pub accel: AccelBytes,
+    pub accel_bytes: u64,
+    pub accel_percent: f64,
+}
+
+pub(crate) fn describe(
+    vol: &Volume,
+    r: &LoadReport,
+    load_s: f64,
+    preprocess_s: f64,
+    accel: &AccelBytes,
+) -> InfoOut {
+    let (lo, hi) = vol.stored_range();
+    let (vlo, vhi) = vol.value_range();
+    InfoOut {
+        input: String::new(),
+        format: r.format.clone(),
+        modality: vol.metadata.modality.clone(),
+        description: vol.metadata.description.clone(),
+        dims: vol.dims(),
+        spacing: vol.spacing(),
+        world_from_voxel: vol.world_from_voxel().m,
+        dtype: r.dtype.clone(),
+        value_range: [vlo, vhi],
+        stored_range: [lo, hi],
+        encoding: [vol.encoding().slope, vol.encoding().intercept],
+        rescale: r.rescale,
+        series: r.series.clone(),
+        chosen_series: r.chosen_series,
+        files_read: r.files_read,
+        files_skipped: r.files_skipped.len(),
+        skipped: r
+            .files_skipped
+            .iter()
+            .map(|(p, w)| (p.display().to_string(), w.clone()))
+            .collect(),
+        notes: r.notes.clone(),
+        load_s,
+        preprocess_s,
+        bricks: vol.bricks().brick_counts(),
+        brick_count: vol.bricks().brick_count(),
+        voxel_bytes: vol.voxel_bytes(),
+        storage_bytes: vol.storage_bytes(),
+        accel: *accel,
+        accel_bytes: accel.total(),
+        accel_percent: 100.0 * accel.total() as f64 / vol.storage_bytes() as f64,
+    }
+}
+
+pub(crate) fn print_info(o: &InfoOut) {
+    println!("format          {}", o.format);
+    if let Some(m) = &o.modality {
+        println!("modality        {m}");
+    }
+    if let Some(d) = &o.description {
+        println!("description     {d}");
+    }
+    println!(
+        "dimensions      {} x {} x {} voxels",
+        o.dims[0], o.dims[1], o.dims[2]
+    );
+    println!(
+        "spacing         {:.6} x {:.6} x {:.6} mm",
+        o.spacing[0], o.spacing[1], o.spacing[2]
+    );
+    println!("world_from_voxel (patient LPS, mm):");
+    for row in &o.world_from_voxel[..3] {
+        println!(
+            "                [{:>11.6} {:>11.6} {:>11.6} {:>12.6}]",
+            row[0], row[1], row[2], row[3]
+        );
+    }
+    println!(
+        "data type       {} (rescale: value = raw * {} + {})",
+        o.dtype, o.rescale[0], o.rescale[1]
+    );
+    println!(
+        "value range     {} .. {} (data units{})",
+        o.value_range[0],
+        o.value_range[1],
+        if o.modality.as_deref() == Some("CT") {
+            ", HU"
+        } else {
+            ""
+        }
+    );
+    println!(
+        "stored as       u16 {} .. {}, value = stored * {} + {}",
+        o.stored_range[0], o.stored_range[1], o.encoding[0], o.encoding[1]
+    );
+    if !o.series.is_empty() {
+        println!("series          {} found:", o.series.len());
+        for (i, s) in o.series.iter().enumerate() {
+            let mark = if Some(i) == o.chosen_series { "*" } else { " " };
+            println!(
+                "              {mark} [{i}] {} slices {}x{} {:?} {}",
+                s.slices, s.size[0], s.size[1], s.description, s.uid
+            );
+        }
+    }
+    println!(
+        "files           {} read, {} skipped",
+        o.files_read, o.files_skipped
+    );
+    for (p, why) in o.skipped.iter().take(20) {
+        println!("                skipped {p}: {why}");
+    }
+    if o.skipped.len() > 20 {
+        println!("                ... and {} more", o.skipped.len() - 20);
+    }
+    for n in &o.notes {
+        println!("note            {n}");
+    }
+    println!("load time       {:.3} s", o.load_s);
+    println!(
+        "bricks          {} x {} x {} = {} bricks of 32^3",
+        o.bricks[0], o.bricks[1], o.bricks[2], o.brick_count
+    );
+    println!(
+        "volume bytes    {} voxels, {} bricked storage (padding included)",
+        o.voxel_bytes, o.storage_bytes
+    );
+    let a = &o.accel;
+    println!("acceleration    {} bytes = {:.2}% of the bricked volume (every brick visible, the worst case)", o.accel_bytes, o.accel_percent);
+    println!(
+        "                QBH {}, min-max octree {}, classification {}, CIC {}",
+        a.qbh, a.minmax_octree, a.classification, a.cic
+    );
+    println!("pre-processing  {:.3} s", o.preprocess_s);
+}

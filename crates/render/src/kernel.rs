@@ -1,0 +1,263 @@
+//! The per-sample pipeline shared by the reference renderer and the accelerated ray caster: sample position on
+//! the fixed lattice, trilinear resampling, classification, shading and compositing. Both renderers call these
+//! same functions in the same order for every sample they do not skip, which is what makes their images equal.
+
+use crate::gradient::{gradient_at, GradientFilter};
+use crate::tf::Lut;
+use brickcast_accel::ClassifyMode;
+use brickcast_volume::Addressing;
+
+/// Shading parameters in the gradient's space.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ShadeParams {
+    /// Voxel-index gradient to patient-space normal.
+    pub n: [[f32; 3]; 3],
+    /// Unit vector towards the light (the viewer).
+    pub light: [f32; 3],
+    pub ka: f32,
+    pub kd: f32,
+    pub ks: f32,
+    pub shininess: f32,
+}
+
+/// Everything constant over a frame.
+pub(crate) struct Kernel<'a> {
+    pub data: &'a [u16],
+    pub addr: &'a Addressing,
+    /// Volume dimensions, voxels.
+    pub dims: [i32; 3],
+    pub lut: &'a Lut,
+    pub filter: GradientFilter,
+    pub shade: Option<ShadeParams>,
+    /// Object sample distance, voxels.
+    pub step: f32,
+    /// Early ray termination threshold on accumulated opacity.
+    pub ert: f32,
+    /// Unit ray direction, voxel space.
+    pub dir: [f32; 3],
+}
+
+/// A ray: its origin, the lattice `t_k = t0 + (k + j)·step`, and how many samples lie in the volume.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RaySetup {
+    pub o: [f32; 3],
+    pub t0: f32,
+    pub j: f32,
+    pub k_end: u32,
+}
+
+impl Kernel<'_> {
+    /// Intersects the ray from `origin` with the sampled box `[0, n−1]³`; `None` when it misses.
+    pub fn setup(&self, origin: [f64; 3], j: f32) -> Option<RaySetup> {
+        let o = origin.map(|v| v as f32);
+        let (mut t_in, mut t_out) = (f32::NEG_INFINITY, f32::INFINITY);
+        for i in 0..3 {
+            let hi = (self.dims[i] - 1) as f32;
+            if self.dir[i] == 0.0 {
+                if o[i] < 0.0 || o[i] > hi {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / self.dir[i];
+            let (a, b) = ((0.0 - o[i]) * inv, (hi - o[i]) * inv);
+            t_in = t_in.max(a.min(b));
+            t_out = t_out.min(a.max(b));
+        }
+        if !(t_in <= t_out) {
+            return None;
+        }
+        let n = ((t_out - t_in) / self.step - j).floor();
+        if n < 0.0 {
+            return None;
+        }
+        Some(RaySetup {
+            o,
+            t0: t_in,
+            j,
+            k_end: n as u32 + 1,
+        })
+    }
+
+    /// Position of sample `k`.
+    #[inline(always)]
+    pub fn position(&self, r: &RaySetup, k: u32) -> [f32; 3] {
+        let t = r.t0 + (k as f32 + r.j) * self.step;
+        [
+            r.o[0] + self.dir[0] * t,
+            r.o[1] + self.dir[1] * t,
+            r.o[2] + self.dir[2] * t,
+        ]
+    }
+
+    /// The cell holding `p` (clamped to the volume) and the weights inside it.
+    #[inline(always)]
+    pub fn locate(&self, p: [f32; 3]) -> ([i32; 3], [f32; 3]) {
+        let mut c = [0i32; 3];
+        let mut f = [0f32; 3];
+        for i in 0..3 {
+            let ci = floor_i32(p[i]).clamp(0, self.dims[i] - 1);
+            c[i] = ci;
+            f[i] = (p[i] - ci as f32).clamp(0.0, 1.0);
+        }
+        (c, f)
+    }
+
+    /// Stored values at the cell's eight corners; corner `i` is offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
+    #[inline(always)]
+    pub fn corners(&self, c: [i32; 3]) -> [u16; 8] {
+        let a = self.addr;
+        let (x, y, z) = (c[0] as usize + 1, c[1] as usize + 1, c[2] as usize + 1);
+        let (x0, x1) = (a.x[x], a.x[x + 1]);
+        let (y0, y1) = (a.y[y], a.y[y + 1]);
+        let (z0, z1) = (a.z[z], a.z[z + 1]);
+        let d = self.data;
+        let r00 = y0 + z0;
+        let r10 = y1 + z0;
+        let r01 = y0 + z1;
+        let r11 = y1 + z1;
+        [
+            d[(r00 + x0) as usize],
+            d[(r00 + x1) as usize],
+            d[(r10 + x0) as usize],
+            d[(r10 + x1) as usize],
+            d[(r01 + x0) as usize],
+            d[(r01 + x1) as usize],
+            d[(r11 + x0) as usize],
+            d[(r11 + x1) as usize],
+        ]
+    }
+
+    /// Opacity and colour of a sample, or `None` when its opacity is zero (it contributes nothing).
+    #[inline(always)]
+    pub fn classify(&self, v: &[u16; 8], f: [f32; 3]) -> Option<(f32, [f32; 3])> {
+        let lut = self.lut;
+        match lut.mode {
+            ClassifyMode::Post => {
+                let (mut mn, mut mx) = (v[0], v[0]);
+                for &c in &v[1..] {
+                    mn = mn.min(c);
+                    mx = mx.max(c);
+                }
+                let vf = v.map(|c| c as f32);
+                // Clamped to the corners' range so the value never leaves what the range tests saw.
+                let s = trilerp(&vf, f).clamp(mn as f32, mx as f32);
+                let x = s - lut.lo as f32;
+                let i = x as usize;
+                let fr = x - i as f32;
+                let (a0, a1) = (lut.alpha[i], lut.alpha[i + 1]);
+                let a = a0 + (a1 - a0) * fr;
+                if a <= 0.0 {
+                    return None;
+                }
+                let (c0, c1) = (lut.rgb[i], lut.rgb[i + 1]);
+                Some((
+                    a,
+                    [
+                        c0[0] + (c1[0] - c0[0]) * fr,
+                        c0[1] + (c1[1] - c0[1]) * fr,
+                        c0[2] + (c1[2] - c0[2]) * fr,
+                    ],
+                ))
+            }
+            ClassifyMode::Pre => {
+                let idx = v.map(|c| (c - lut.lo) as usize);
+                let al = idx.map(|i| lut.alpha[i]);
+                let a = trilerp(&al, f);
+                if a <= 0.0 {
+                    return None;
+                }
+                let mut rgb = [0.0f32; 3];
+                for (ch, out) in rgb.iter_mut().enumerate() {
+                    let w: [f32; 8] = std::array::from_fn(|k| lut.rgb[idx[k]][ch] * al[k]);
+                    *out = trilerp(&w, f) / a;
+                }
+                Some((a, rgb))
+            }
+        }
+    }
+
+    /// Gradient at a cell corner (grid point), computed directly.
+    #[inline(always)]
+    pub fn gradient(&self, c: [i32; 3], corner: usize) -> [f32; 3] {
+        gradient_at(
+            self.data,
+            self.addr,
+            self.filter,
+            c[0] + (corner & 1) as i32,
+            c[1] + ((corner >> 1) & 1) as i32,
+            c[2] + ((corner >> 2) & 1) as i32,
+        )
+    }
+
+    /// Shades `rgb` with the gradient interpolated from the eight corner gradients.
+    #[inline(always)]
+    pub fn shade(
+        &self,
+        s: &ShadeParams,
+        rgb: [f32; 3],
+        g8: &[[f32; 3]; 8],
+        f: [f32; 3],
+    ) -> [f32; 3] {
+        let g: [f32; 3] = std::array::from_fn(|ch| trilerp(&g8.map(|g| g[ch]), f));
+        let n = &s.n;
+        let w = [
+            n[0][0] * g[0] + n[0][1] * g[1] + n[0][2] * g[2],
+            n[1][0] * g[0] + n[1][1] * g[1] + n[1][2] * g[2],
+            n[2][0] * g[0] + n[2][1] * g[1] + n[2][2] * g[2],
+        ];
+        let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+        if len2 < 1e-12 {
+            // No surface orientation: lit as if facing the light, without highlight.
+            let k = s.ka + s.kd;
+            return rgb.map(|c| c * k);
+        }
+        // Two-sided: gradients point into denser tissue, away from the viewer on front faces.
+        let ndl = ((w[0] * s.light[0] + w[1] * s.light[1] + w[2] * s.light[2]) / len2.sqrt())
+            .abs()
+            .min(1.0);
+        let diffuse = s.ka + s.kd * ndl;
+        // Headlight: the half vector is the light direction, so N·H = N·L.
+        let spec = s.ks * ndl.powf(s.shininess);
+        rgb.map(|c| c * diffuse + spec)
+    }
+
+    /// Front-to-back compositing of premultiplied colour; returns true when the ray is opaque enough to stop.
+    #[inline(always)]
+    pub fn composite(&self, acc: &mut [f32; 4], rgb: [f32; 3], a: f32) -> bool {
+        let w = (1.0 - acc[3]) * a;
+        acc[0] += w * rgb[0];
+        acc[1] += w * rgb[1];
+        acc[2] += w * rgb[2];
+        acc[3] += w;
+        acc[3] >= self.ert
+    }
+}
+
+/// `floor` for positions (|x| < 2³¹), inlined without a libm call.
+#[inline(always)]
+pub(crate) fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i - ((i as f32) > x) as i32
+}
+
+/// Trilinear interpolation of corner values (corner `i` at offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`).
+#[inline(always)]
+pub(crate) fn trilerp(v: &[f32; 8], f: [f32; 3]) -> f32 {
+    let x00 = v[0] + (v[1] - v[0]) * f[0];
+    let x10 = v[2] + (v[3] - v[2]) * f[0];
+    let x01 = v[4] + (v[5] - v[4]) * f[0];
+    let x11 = v[6] + (v[7] - v[6]) * f[0];
+    let y0 = x00 + (x10 - x00) * f[1];
+    let y1 = x01 + (x11 - x01) * f[1];
+    y0 + (y1 - y0) * f[2]
+}
+
+/// Jitter of pixel `(px, py)` in `[0, 1)`: a hash of the pixel and the seed, independent of threads.
+pub(crate) fn jitter(px: usize, py: usize, seed: u64) -> f32 {
+    let mut x = seed ^ ((px as u64) << 32 | py as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x ^= x >> 27;
+    (x >> 40) as f32 / (1u64 << 24) as f32
+}

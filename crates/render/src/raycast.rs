@@ -1,0 +1,379 @@
+//! The accelerated ray caster: image tiles in parallel; within a tile, bricks in front-to-back order, all live
+//! rays advanced through a brick before the next (image-order rays, object-order processing).
+
+use crate::camera::RayFrame;
+use crate::kernel::{jitter, Kernel, RaySetup};
+use crate::{Counters, GradientCache, RenderOptions, Skip};
+use brickcast_accel::projection::{Rect, ZBuffer};
+use brickcast_accel::{Cic, Classification, NodeState};
+use brickcast_volume::{BRICK, BRICK_SHIFT};
+use rayon::prelude::*;
+
+/// Grid points of the per-brick gradient cache per axis: a brick's cells touch 33 grid points.
+const CACHE_EDGE: usize = BRICK + 1;
+
+/// What pre-rendering decided for one frame.
+pub(crate) struct FramePlan<'a> {
+    /// Bricks to process, front to back, with the pixels their rays may cover.
+    pub bricks: Vec<(u32, Rect)>,
+    /// First possibly-visible depth per pixel (octree projection), if on.
+    pub zbuf: Option<ZBuffer>,
+    pub class: &'a Classification,
+    pub cic: &'a Cic,
+    pub brick_counts: [usize; 3],
+}
+
+/// The per-brick gradient cache (paper §4.1): gradients at the brick's 33³ grid points, computed on first use.
+/// A generation counter marks valid entries, so moving to the next brick clears nothing.
+struct BrickGradientCache {
+    grads: Vec<[f32; 3]>,
+    stamp: Vec<u32>,
+    generation: u32,
+    base: [i32; 3],
+}
+
+impl BrickGradientCache {
+    fn new() -> Self {
+        let n = CACHE_EDGE * CACHE_EDGE * CACHE_EDGE;
+        Self {
+            grads: vec![[0.0; 3]; n],
+            stamp: vec![0; n],
+            generation: 0,
+            base: [0; 3],
+        }
+    }
+    fn begin_brick(&mut self, base: [i32; 3]) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.stamp.fill(0);
+            self.generation = 1;
+        }
+        self.base = base;
+    }
+}
+
+/// A ray in flight.
+#[derive(Clone, Copy)]
+struct Ray {
+    setup: RaySetup,
+    k: u32,
+    acc: [f32; 4],
+    px: u32,
+    py: u32,
+    done: bool,
+}
+
+/// Per-thread scratch, reused across tiles.
+struct Scratch {
+    rays: Vec<Ray>,
+    live: Vec<u32>,
+    cache: BrickGradientCache,
+    counters: Counters,
+}
+
+pub(crate) fn render(
+    k: &Kernel,
+    frame: &RayFrame,
+    plan: &FramePlan,
+    opts: &RenderOptions,
+    counters: &mut Counters,
+) -> Vec<[f32; 4]> {
+    let tile = opts.tile.max(1);
+    let (w, h) = (frame.width, frame.height);
+    let tiles_x = w.div_ceil(tile);
+    let tiles: Vec<usize> = (0..tiles_x * h.div_ceil(tile)).collect();
+    let results: Vec<(usize, Vec<[f32; 4]>, Counters)> = tiles
+        .par_iter()
+        .map_init(
+            || Scratch {
+                rays: Vec::with_capacity(tile * tile),
+                live: Vec::with_capacity(tile * tile),
+                cache: BrickGradientCache::new(),
+                counters: Counters::default(),
+            },
+            |s, &t| {
+                let rect = Rect {
+                    x0: ((t % tiles_x) * tile) as i32,
+                    y0: ((t / tiles_x) * tile) as i32,
+                    x1: (((t % tiles_x) + 1) * tile).min(w) as i32 - 1,
+                    y1: (((t / tiles_x) + 1) * tile).min(h) as i32 - 1,
+                };
+                let px = render_tile(k, frame, plan, opts, s, rect);
+                (t, px, std::mem::take(&mut s.counters))
+            },
+        )
+        .collect();
+    let mut out = vec![[0.0f32; 4]; w * h];
+    for (t, px, c) in results {
+        counters.add(&c);
+        let (x0, y0) = ((t % tiles_x) * tile, (t / tiles_x) * tile);
+        let tw = tile.min(w - x0);
+        for (row, chunk) in px.chunks(tw).enumerate() {
+            let o = (y0 + row) * w + x0;
+            out[o..o + tw].copy_from_slice(chunk);
+        }
+    }
+    out
+}
+
+fn render_tile(
+    k: &Kernel,
+    frame: &RayFrame,
+    plan: &FramePlan,
+    opts: &RenderOptions,
+    s: &mut Scratch,
+    rect: Rect,
+) -> Vec<[f32; 4]> {
+    s.rays.clear();
+    s.live.clear();
+    let c = &mut s.counters;
+    for py in rect.y0..=rect.y1 {
+        for px in rect.x0..=rect.x1 {
+            c.rays += 1;
+            let j = opts
+                .jitter
+                .map(|sd| jitter(px as usize, py as usize, sd))
+                .unwrap_or(0.0);
+            let mut ray = Ray {
+                setup: RaySetup {
+                    o: [0.0; 3],
+                    t0: 0.0,
+                    j,
+                    k_end: 0,
+                },
+                k: 0,
+                acc: [0.0; 4],
+                px: px as u32,
+                py: py as u32,
+                done: true,
+            };
+            if let Some(r) = k.setup(frame.ray_origin(px as usize, py as usize), j) {
+                ray.setup = r;
+                ray.done = false;
+                if let Some(z) = &plan.zbuf {
+                    let depth = z.depth[py as usize * z.width + px as usize];
+                    if depth == f32::INFINITY {
+                        // No visible node projects onto this pixel: the ray is never traced.
+                        c.skipped_projection += r.k_end as u64;
+                        ray.done = true;
+                    } else {
+                        // Start one sample before the first depth (margin for rounding).
+                        let k0 = ((depth - r.t0) / k.step - j).floor() - 1.0;
+                        if k0 > 0.0 {
+                            ray.k = (k0 as u32).min(r.k_end);
+                            c.skipped_projection += ray.k as u64;
+                        }
+                    }
+                }
+                if !ray.done {
+                    c.rays_traced += 1;
+                }
+            }
+            if !ray.done {
+                s.live.push(s.rays.len() as u32);
+            }
+            s.rays.push(ray);
+        }
+    }
+    for &(b, brect) in &plan.bricks {
+        if s.live.is_empty() {
+            break;
+        }
+        if !brect.overlaps(&rect) {
+            continue;
+        }
+        let b = b as usize;
+        let bc = [
+            b % plan.brick_counts[0],
+            (b / plan.brick_counts[0]) % plan.brick_counts[1],
+            b / (plan.brick_counts[0] * plan.brick_counts[1]),
+        ];
+        let base = bc.map(|v| (v * BRICK) as i32);
+        s.cache.begin_brick(base);
+        s.counters.bricks_visited += 1;
+        for li in 0..s.live.len() {
+            let ray = &mut s.rays[s.live[li] as usize];
+            if !brect.contains(ray.px as i32, ray.py as i32) {
+                continue;
+            }
+            march(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters);
+        }
+        let rays = &s.rays;
+        s.live.retain(|&i| !rays[i as usize].done);
+    }
+    s.rays.iter().map(|r| r.acc).collect()
+}
+
+#[inline]
+fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
+    let b = c.map(|v| (v as usize) >> BRICK_SHIFT);
+    (b[2] * counts[1] + b[1]) * counts[0] + b[0]
+}
+
+/// The sample index just before the ray leaves the aligned box of edge `2^shift` cells that holds cell `c`:
+/// the last sample index `k` with `t_k < t_exit`, so every sample skipped before it lies at least one step
+/// inside the box (a margin far larger than the rounding of positions).
+fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
+    let mut t_exit = f32::INFINITY;
+    for i in 0..3 {
+        if k.dir[i] == 0.0 {
+            continue;
+        }
+        let lo = ((c[i] >> shift) << shift) as f32;
+        let bound = if k.dir[i] > 0.0 {
+            lo + (1u32 << shift) as f32
+        } else {
+            lo
+        };
+        t_exit = t_exit.min((bound - r.o[i]) / k.dir[i]);
+    }
+    ((t_exit - r.t0) / k.step - r.j).ceil() as i64 - 1
+}
+
+/// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
+/// or `None` when its level-2 node may be visible.
+#[inline(always)]
+fn transparent_node(class: &Classification, b: usize, l: [usize; 3]) -> Option<u32> {
+    let bit = |s: usize| ((l[0] >> s) & 1) | (((l[1] >> s) & 1) << 1) | (((l[2] >> s) & 1) << 2);
+    let i0 = bit(4);
+    if class.level0(b, i0) == NodeState::Transparent {
+        return Some(4);
+    }
+    let i1 = (i0 << 3) | bit(3);
+    if class.level1_byte(b, i1) == 0 {
+        return Some(3);
+    }
+    if !class.node_visible(b, (i1 << 3) | bit(2)) {
+        return Some(2);
+    }
+    None
+}
+
+/// Advances `ray` through brick `b` until it leaves it, terminates, or ends.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn march(
+    k: &Kernel,
+    plan: &FramePlan,
+    opts: &RenderOptions,
+    ray: &mut Ray,
+    b: usize,
+    base: [i32; 3],
+    cache: &mut BrickGradientCache,
+    c: &mut Counters,
+) {
+    let skip_bricks = opts.skip != Skip::None;
+    let skip_octree = matches!(opts.skip, Skip::Octree | Skip::All);
+    let use_cic = opts.skip == Skip::All;
+    debug_assert_eq!(cache.base, base);
+    let r = ray.setup;
+    let mut g8 = [[0.0f32; 3]; 8];
+    let mut last_cell = [i32::MIN; 3];
+    loop {
+        if ray.k >= r.k_end {
+            ray.done = true;
+            return;
+        }
+        let (cell, f) = k.locate(k.position(&r, ray.k));
+        let cb = brick_of(cell, plan.brick_counts);
+        if cb != b {
+            if skip_bricks && !plan.class.brick_visible(cb) {
+                // The ray is in a transparent brick: jump to where it leaves it.
+                let next = exit_k(k, &r, cell, BRICK_SHIFT as u32)
+                    .max(ray.k as i64 + 1)
+                    .min(r.k_end as i64) as u32;
+                c.skipped_brick += (next - ray.k) as u64;
+                ray.k = next;
+                continue;
+            }
+            return;
+        }
+        let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
+        debug_assert!(local.iter().all(|&l| (0..BRICK as i32).contains(&l)));
+        if skip_octree {
+            if let Some(shift) = transparent_node(plan.class, b, local.map(|v| v as usize)) {
+                // Jump out of the largest transparent node holding the sample.
+                let next = exit_k(k, &r, cell, shift)
+                    .max(ray.k as i64 + 1)
+                    .min(r.k_end as i64) as u32;
+                c.skipped_octree += (next - ray.k) as u64;
+                ray.k = next;
+                continue;
+            }
+        }
+        let cell_index =
+            ((local[2] as usize * BRICK) + local[1] as usize) * BRICK + local[0] as usize;
+        if use_cic && plan.cic.is_invisible(b, cell_index) {
+            c.skipped_cic += 1;
+            ray.k += 1;
+            continue;
+        }
+        let v = k.corners(cell);
+        if use_cic {
+            let (mut mn, mut mx) = (v[0], v[0]);
+            for &x in &v[1..] {
+                mn = mn.min(x);
+                mx = mx.max(x);
+            }
+            if k.lut.table.invisible(mn, mx) {
+                plan.cic.mark(b, cell_index);
+                c.cic_marked += 1;
+                c.skipped_cic += 1;
+                ray.k += 1;
+                continue;
+            }
+        }
+        c.samples_taken += 1;
+        if let Some((a, rgb)) = k.classify(&v, f) {
+            c.samples_visible += 1;
+            let rgb = match &k.shade {
+                Some(sp) => {
+                    match opts.gradient_cache {
+                        GradientCache::None => {
+                            for (i, g) in g8.iter_mut().enumerate() {
+                                *g = k.gradient(cell, i);
+                            }
+                            c.gradients_computed += 8;
+                        }
+                        GradientCache::Cell => {
+                            if cell != last_cell {
+                                for (i, g) in g8.iter_mut().enumerate() {
+                                    *g = k.gradient(cell, i);
+                                }
+                                c.gradients_computed += 8;
+                                last_cell = cell;
+                            } else {
+                                c.gradients_cached += 8;
+                            }
+                        }
+                        GradientCache::Brick => {
+                            for (i, g) in g8.iter_mut().enumerate() {
+                                let l = [
+                                    local[0] as usize + (i & 1),
+                                    local[1] as usize + ((i >> 1) & 1),
+                                    local[2] as usize + ((i >> 2) & 1),
+                                ];
+                                let idx = (l[2] * CACHE_EDGE + l[1]) * CACHE_EDGE + l[0];
+                                if cache.stamp[idx] == cache.generation {
+                                    c.gradients_cached += 1;
+                                } else {
+                                    cache.grads[idx] = k.gradient(cell, i);
+                                    cache.stamp[idx] = cache.generation;
+                                    c.gradients_computed += 1;
+                                }
+                                *g = cache.grads[idx];
+                            }
+                        }
+                    }
+                    k.shade(sp, rgb, &g8, f)
+                }
+                None => rgb,
+            };
+            if k.composite(&mut ray.acc, rgb, a) {
+                ray.done = true;
+                return;
+            }
+        }
+        ray.k += 1;
+    }
+}

@@ -1,0 +1,51 @@
+//! The reference renderer (DESIGN.md §6): same lattice, filters and TF as the accelerated ray caster, but
+//! no bricks skipped, no octree, no CIC, no gradient cache, one thread, pixel after pixel.
+
+use crate::camera::RayFrame;
+use crate::kernel::{jitter, Kernel};
+use crate::{Counters, RenderOptions};
+
+pub(crate) fn render(
+    k: &Kernel,
+    frame: &RayFrame,
+    opts: &RenderOptions,
+    counters: &mut Counters,
+) -> Vec<[f32; 4]> {
+    let mut out = vec![[0.0f32; 4]; frame.width * frame.height];
+    let mut g8 = [[0.0f32; 3]; 8];
+    for py in 0..frame.height {
+        for px in 0..frame.width {
+            counters.rays += 1;
+            let j = opts.jitter.map(|s| jitter(px, py, s)).unwrap_or(0.0);
+            let Some(r) = k.setup(frame.ray_origin(px, py), j) else {
+                continue;
+            };
+            counters.rays_traced += 1;
+            let mut acc = [0.0f32; 4];
+            for s in 0..r.k_end {
+                let (c, f) = k.locate(k.position(&r, s));
+                let v = k.corners(c);
+                counters.samples_taken += 1;
+                let Some((a, rgb)) = k.classify(&v, f) else {
+                    continue;
+                };
+                counters.samples_visible += 1;
+                let rgb = match &k.shade {
+                    Some(sp) => {
+                        for (i, g) in g8.iter_mut().enumerate() {
+                            *g = k.gradient(c, i);
+                        }
+                        counters.gradients_computed += 8;
+                        k.shade(sp, rgb, &g8, f)
+                    }
+                    None => rgb,
+                };
+                if k.composite(&mut acc, rgb, a) {
+                    break;
+                }
+            }
+            out[py * frame.width + px] = acc;
+        }
+    }
+    out
+}

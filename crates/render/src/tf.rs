@@ -1,0 +1,414 @@
+//! Transfer functions in data units, their JSON format, the built-in presets, and the lookup table over stored
+//! values that the ray loop uses.
+//!
+//! # JSON format
+//! ```json
+//! {
+//!   "name": "ct-bone",
+//!   "units": "data",
+//!   "opacity": [[112, 0.0], [3071, 1.0]],
+//!   "color": [[112, 0.9, 0.82, 0.7], [3071, 1.0, 1.0, 1.0]],
+//!   "shading": {"ambient": 0.15, "diffuse": 0.75, "specular": 0.3, "shininess": 24}
+//! }
+//! ```
+//! - `units`: `data` (the default: data units such as HU) or `fraction` (0 = the volume's minimum value,
+//!   1 = its maximum; for MR, whose intensities have no fixed scale).
+//! - `opacity`: piecewise-linear `[x, alpha]` points, x ascending, alpha in [0, 1] *per voxel of ray length*
+//!   (the opacity unit distance is one voxel); the step correction `α' = 1 − (1 − α)^Δ` is applied for you.
+//! - `color`: piecewise-linear `[x, r, g, b]` points, components in [0, 1]. Beyond the end points both
+//!   functions hold their end values.
+//! - `shading`: Blinn–Phong coefficients of the headlight (all optional).
+
+use brickcast_accel::{ClassifyMode, OpacityTable};
+use brickcast_volume::Volume;
+use serde::{Deserialize, Serialize};
+
+/// Blinn–Phong coefficients.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Shading {
+    /// Ambient weight.
+    pub ambient: f32,
+    /// Diffuse weight.
+    pub diffuse: f32,
+    /// Specular weight (white highlights).
+    pub specular: f32,
+    /// Specular exponent.
+    pub shininess: f32,
+}
+
+impl Default for Shading {
+    fn default() -> Self {
+        Self {
+            ambient: 0.15,
+            diffuse: 0.75,
+            specular: 0.3,
+            shininess: 24.0,
+        }
+    }
+}
+
+/// Units of a transfer function's x axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Units {
+    /// Data units (HU for CT).
+    #[default]
+    Data,
+    /// Fraction of the volume's value range.
+    Fraction,
+}
+
+/// A transfer function: piecewise-linear opacity and colour over data values, plus shading coefficients.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TransferFunction {
+    /// Name shown to users.
+    #[serde(default)]
+    pub name: String,
+    /// Units of the x values.
+    #[serde(default)]
+    pub units: Units,
+    /// `[x, alpha]` points.
+    pub opacity: Vec<[f64; 2]>,
+    /// `[x, r, g, b]` points.
+    pub color: Vec<[f64; 4]>,
+    /// Shading coefficients.
+    #[serde(default)]
+    pub shading: Shading,
+}
+
+/// Why a transfer function is rejected.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TfError {
+    /// Not valid JSON for the format.
+    #[error("transfer function JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// Structurally valid but unusable.
+    #[error("transfer function `{name}`: {reason}")]
+    Invalid {
+        /// The TF's name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No preset of that name.
+    #[error("no transfer function preset `{0}` (presets: ct-bone, ct-soft-tissue, ct-vessels, mr-default)")]
+    UnknownPreset(String),
+}
+
+/// Names of the built-in presets.
+pub const PRESETS: [&str; 4] = ["ct-bone", "ct-soft-tissue", "ct-vessels", "mr-default"];
+
+impl TransferFunction {
+    /// A built-in preset by name.
+    pub fn preset(name: &str) -> Result<Self, TfError> {
+        let (units, opacity, color, shading): (Units, Vec<[f64; 2]>, Vec<[f64; 4]>, Shading) =
+            match name {
+                // The paper's Figure 8 ramp: opacity 0 up to stored 1136 (112 HU), linear to 1 at 4095 (3071 HU).
+                "ct-bone" => (
+                    Units::Data,
+                    vec![[112.0, 0.0], [3071.0, 1.0]],
+                    vec![
+                        [112.0, 0.85, 0.72, 0.58],
+                        [500.0, 0.96, 0.9, 0.8],
+                        [3071.0, 1.0, 1.0, 1.0],
+                    ],
+                    Shading::default(),
+                ),
+                // Translucent skin and muscle, opaque bone.
+                "ct-soft-tissue" => (
+                    Units::Data,
+                    vec![
+                        [-600.0, 0.0],
+                        [-400.0, 0.004],
+                        [-100.0, 0.004],
+                        [20.0, 0.012],
+                        [80.0, 0.02],
+                        [200.0, 0.02],
+                        [400.0, 0.7],
+                        [3071.0, 0.95],
+                    ],
+                    vec![
+                        [-400.0, 0.9, 0.65, 0.5],
+                        [20.0, 0.85, 0.45, 0.35],
+                        [80.0, 0.75, 0.25, 0.2],
+                        [250.0, 0.95, 0.88, 0.78],
+                        [3071.0, 1.0, 1.0, 1.0],
+                    ],
+                    Shading {
+                        ambient: 0.2,
+                        diffuse: 0.7,
+                        specular: 0.2,
+                        shininess: 16.0,
+                    },
+                ),
+                // Contrast-filled vessels (~200–600 HU) in red, bone faint and white.
+                "ct-vessels" => (
+                    Units::Data,
+                    vec![
+                        [130.0, 0.0],
+                        [220.0, 0.35],
+                        [600.0, 0.8],
+                        [900.0, 0.15],
+                        [3071.0, 0.3],
+                    ],
+                    vec![
+                        [130.0, 0.7, 0.1, 0.08],
+                        [400.0, 0.95, 0.25, 0.15],
+                        [800.0, 0.95, 0.85, 0.75],
+                        [3071.0, 1.0, 1.0, 1.0],
+                    ],
+                    Shading {
+                        ambient: 0.2,
+                        diffuse: 0.7,
+                        specular: 0.4,
+                        shininess: 32.0,
+                    },
+                ),
+                // MR: intensities have no fixed scale, so the preset is in fractions of the value range.
+                "mr-default" => (
+                    Units::Fraction,
+                    vec![[0.08, 0.0], [0.25, 0.02], [0.5, 0.15], [1.0, 0.6]],
+                    vec![
+                        [0.0, 0.55, 0.45, 0.4],
+                        [0.4, 0.85, 0.75, 0.65],
+                        [1.0, 1.0, 1.0, 0.95],
+                    ],
+                    Shading::default(),
+                ),
+                other => return Err(TfError::UnknownPreset(other.into())),
+            };
+        Ok(Self {
+            name: name.into(),
+            units,
+            opacity,
+            color,
+            shading,
+        })
+    }
+
+    /// Parses the JSON format above and validates it.
+    pub fn from_json(s: &str) -> Result<Self, TfError> {
+        let tf: Self = serde_json::from_str(s)?;
+        tf.validate()?;
+        Ok(tf)
+    }
+
+    /// Serializes to the JSON format.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("TF serializes")
+    }
+
+    /// Checks points are finite, ascending and in range.
+    pub fn validate(&self) -> Result<(), TfError> {
+        let bad = |r: String| {
+            Err(TfError::Invalid {
+                name: self.name.clone(),
+                reason: r,
+            })
+        };
+        if self.opacity.is_empty() || self.color.is_empty() {
+            return bad("needs at least one opacity and one colour point".into());
+        }
+        if self.opacity.len() > 4096 || self.color.len() > 4096 {
+            return bad("more than 4096 points".into());
+        }
+        for w in self.opacity.windows(2) {
+            if w[1][0] < w[0][0] {
+                return bad(format!(
+                    "opacity x values must ascend ({} after {})",
+                    w[1][0], w[0][0]
+                ));
+            }
+        }
+        for w in self.color.windows(2) {
+            if w[1][0] < w[0][0] {
+                return bad(format!(
+                    "colour x values must ascend ({} after {})",
+                    w[1][0], w[0][0]
+                ));
+            }
+        }
+        if self
+            .opacity
+            .iter()
+            .flatten()
+            .chain(self.color.iter().flatten())
+            .any(|v| !v.is_finite())
+        {
+            return bad("non-finite value".into());
+        }
+        if self.opacity.iter().any(|p| !(0.0..=1.0).contains(&p[1]))
+            || self
+                .color
+                .iter()
+                .any(|p| p[1..].iter().any(|c| !(0.0..=1.0).contains(c)))
+        {
+            return bad("opacity and colour components must lie in [0, 1]".into());
+        }
+        let s = self.shading;
+        if [s.ambient, s.diffuse, s.specular, s.shininess]
+            .iter()
+            .any(|v| !v.is_finite() || *v < 0.0)
+            || s.shininess > 1000.0
+        {
+            return bad("shading coefficients must be finite, ≥ 0 (shininess ≤ 1000)".into());
+        }
+        Ok(())
+    }
+
+    fn eval<const N: usize>(points: &[[f64; N]], x: f64) -> [f64; N] {
+        let first = points[0];
+        let last = points[points.len() - 1];
+        if x <= first[0] {
+            return first;
+        }
+        if x >= last[0] {
+            return last;
+        }
+        let i = points.partition_point(|p| p[0] <= x);
+        let (a, b) = (points[i - 1], points[i]);
+        let t = if b[0] > a[0] {
+            (x - a[0]) / (b[0] - a[0])
+        } else {
+            1.0
+        };
+        let mut r = a;
+        for k in 1..N {
+            r[k] = a[k] + (b[k] - a[k]) * t;
+        }
+        r[0] = x;
+        r
+    }
+
+    /// Opacity per voxel of ray length at data value `x`.
+    pub fn alpha(&self, x: f64) -> f64 {
+        Self::eval(&self.opacity, x)[1]
+    }
+    /// Colour at data value `x`.
+    pub fn rgb(&self, x: f64) -> [f64; 3] {
+        let c = Self::eval(&self.color, x);
+        [c[1], c[2], c[3]]
+    }
+}
+
+/// The transfer function sampled at every stored value of a volume, opacity corrected for the step.
+///
+/// # Invariants
+/// - Entry `i` is stored value `lo + i`; there are `hi − lo + 2` entries (the last repeats `hi`), so linear
+///   interpolation at any value in `[lo, hi]` stays in the table.
+/// - `table` marks exactly the entries with non-zero `alpha`.
+#[derive(Clone, Debug)]
+pub struct Lut {
+    /// Lowest stored value.
+    pub lo: u16,
+    /// Corrected opacity per entry.
+    pub alpha: Vec<f32>,
+    /// Colour per entry.
+    pub rgb: Vec<[f32; 3]>,
+    /// Visibility prefix table and QBH bins, built from `alpha`.
+    pub table: OpacityTable,
+    /// Shading coefficients.
+    pub shading: Shading,
+    /// Sample distance the opacity is corrected for, in voxels.
+    pub step: f32,
+    /// Classification mode.
+    pub mode: ClassifyMode,
+}
+
+impl Lut {
+    /// Samples `tf` over the volume's stored range.
+    pub fn new(
+        tf: &TransferFunction,
+        volume: &Volume,
+        step: f32,
+        mode: ClassifyMode,
+        bin: impl Fn(u16) -> usize,
+    ) -> Self {
+        assert!(step > 0.0 && step.is_finite(), "step must be positive");
+        let (lo, hi) = volume.stored_range();
+        let enc = volume.encoding();
+        let (vmin, vmax) = volume.value_range();
+        let to_x = |s: u16| {
+            let v = enc.to_value(s as f64);
+            match tf.units {
+                Units::Data => v,
+                Units::Fraction => {
+                    if vmax > vmin {
+                        (v - vmin) / (vmax - vmin)
+                    } else {
+                        0.0
+                    }
+                }
+            }
+        };
+        let n = (hi - lo) as usize + 1;
+        let mut alpha = Vec::with_capacity(n + 1);
+        let mut rgb = Vec::with_capacity(n + 1);
+        for s in lo..=hi {
+            let x = to_x(s);
+            let a = tf.alpha(x).clamp(0.0, 1.0);
+            // α' = 1 − (1 − α)^Δ, computed without cancellation so small opacities stay non-zero.
+            let corrected = if a >= 1.0 {
+                1.0
+            } else {
+                -((step as f64) * (-a).ln_1p()).exp_m1()
+            };
+            alpha.push(corrected as f32);
+            rgb.push(tf.rgb(x).map(|c| c as f32));
+        }
+        alpha.push(alpha[n - 1]);
+        rgb.push(rgb[n - 1]);
+        let table = OpacityTable::new(lo, &alpha[..n], bin);
+        Self {
+            lo,
+            alpha,
+            rgb,
+            table,
+            shading: tf.shading,
+            step,
+            mode,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_round_trip() {
+        for p in PRESETS {
+            let tf = TransferFunction::preset(p).unwrap();
+            tf.validate().unwrap();
+            assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
+        }
+        assert!(TransferFunction::preset("nope").is_err());
+    }
+
+    #[test]
+    fn bone_ramp_is_the_papers() {
+        let tf = TransferFunction::preset("ct-bone").unwrap();
+        assert_eq!(tf.alpha(112.0), 0.0);
+        assert_eq!(tf.alpha(-1000.0), 0.0);
+        assert!((tf.alpha(3071.0) - 1.0).abs() < 1e-12);
+        assert!((tf.alpha(1591.5) - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_json_is_an_error() {
+        assert!(TransferFunction::from_json("{").is_err());
+        assert!(TransferFunction::from_json(
+            r#"{"opacity": [[1, 0.5], [0, 0.2]], "color": [[0, 1, 1, 1]]}"#
+        )
+        .is_err());
+        assert!(
+            TransferFunction::from_json(r#"{"opacity": [[0, 2.0]], "color": [[0, 1, 1, 1]]}"#)
+                .is_err()
+        );
+        assert!(
+            TransferFunction::from_json(r#"{"opacity": [], "color": [[0, 1, 1, 1]]}"#).is_err()
+        );
+    }
+}
