@@ -1,5 +1,402 @@
-pub(crate) fn run(_a: BenchArgs) -> anyhow::Result<()> {
+//! `brickcast bench`: the paper's experiments (Figures 8 and 10, threads, pre-processing) on any scan.
+//! Every comparison is measured alternately in the same run (machines here are noisy): for each frame, each
+//! variant renders once, in turn, and medians are taken per variant.
+
+use crate::input::InputArgs;
+use crate::{skip_of, SkipArg, ViewArgs};
+use anyhow::Result;
+use brickcast_render::{
+    Camera, Counters, GradientCache, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+};
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub(crate) struct BenchArgs {
+    #[command(flatten)]
+    input: InputArgs,
+    #[command(flatten)]
+    view: ViewArgs,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// Fewer frames and configurations (a smoke run).
+    #[arg(long)]
+    quick: bool,
+    /// Frames per measurement (each at a different azimuth); default 5 (3 with --quick).
+    #[arg(long)]
+    frames: Option<usize>,
+}
+
+#[derive(Serialize, Default)]
+struct SkipResult {
+    median_s: f64,
+    min_s: f64,
+    max_s: f64,
+    samples_taken: u64,
+}
+
+#[derive(Serialize)]
+struct CacheRow {
+    zoom: f64,
+    step: f32,
+    none_s: f64,
+    cell_s: f64,
+    brick_s: f64,
+    speedup_brick_vs_none: f64,
+}
+
+#[derive(Serialize)]
+struct Out {
+    input: String,
+    tf: String,
+    size: [usize; 2],
+    step: f32,
+    volume: VolumeOut,
+    accel: AccelOut,
+    load_s: f64,
+    preprocess_s: f64,
+    classify_s: f64,
+    classify_visible_bricks: usize,
+    skip: SkipOut,
+    gradient_cache: Vec<CacheRow>,
+    threads: ThreadsOut,
+    counters: Counters,
+}
+
+#[derive(Serialize)]
+struct VolumeOut {
+    dims: [usize; 3],
+    bytes: u64,
+    voxel_bytes: u64,
+}
+#[derive(Serialize)]
+struct AccelOut {
+    bytes: u64,
+    percent: f64,
+    percent_of_voxels: f64,
+    parts: brickcast_accel::AccelBytes,
+}
+#[derive(Serialize)]
+struct SkipOut {
+    none: SkipResult,
+    bricks: SkipResult,
+    octree: SkipResult,
+    all: SkipAll,
+    speedup_all_vs_none: f64,
+}
+#[derive(Serialize)]
+struct SkipAll {
+    median_s: f64,
+    min_s: f64,
+    max_s: f64,
+    samples_taken: u64,
+    cold_s: f64,
+    cold_cic_reset_bricks: usize,
+}
+#[derive(Serialize)]
+struct ThreadsOut {
+    one_s: f64,
+    all_s: f64,
+    count: usize,
+    speedup: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn summarize(mut times: Vec<f64>, samples: u64) -> SkipResult {
+    let min_s = times.iter().copied().fold(f64::INFINITY, f64::min);
+    let max_s = times.iter().copied().fold(0.0, f64::max);
+    SkipResult {
+        median_s: median(&mut times),
+        min_s,
+        max_s,
+        samples_taken: samples,
+    }
+}
+
+pub(crate) fn run(a: BenchArgs) -> Result<()> {
+    a.view.check()?;
+    let tf = a.view.transfer_function()?;
+    let frames = a.frames.unwrap_or(if a.quick { 3 } else { 5 }).max(1);
+    let log = |s: String| {
+        if !a.json {
+            eprintln!("{s}");
+        }
+    };
+    let t = Instant::now();
+    let (vol, _) = a.input.load()?;
+    let load_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let mut r = Renderer::new(&vol);
+    let preprocess_s = t.elapsed().as_secs_f64();
+    // Classification time after a TF change: median over a few changes between two TFs.
+    let other = TransferFunction::preset(if tf.name == "ct-soft-tissue" {
+        "ct-bone"
+    } else {
+        "ct-soft-tissue"
+    })?;
+    let mut ct = Vec::new();
+    let mut visible = 0;
+    for _ in 0..3 {
+        r.prepare(&other, a.view.step, a.view.mode());
+        let rep = r.prepare(&tf, a.view.step, a.view.mode());
+        ct.push(rep.seconds);
+        visible = rep.visible_bricks;
+    }
+    let classify_s = median(&mut ct);
+    let (w, h) = a.view.size;
+    let base = RenderOptions {
+        gradient: a.view.filter(),
+        shading: !a.view.no_shading,
+        ..Default::default()
+    };
+    let cam = |i: usize| Camera::new(w, h).with_azimuth(i as f64 * 360.0 / frames as f64 + 10.0);
+    log(format!("{}: {:?} voxels, load {load_s:.3} s, pre-processing {preprocess_s:.3} s, classification {:.1} ms", a.input.input, vol.dims(), classify_s * 1e3));
+
+    // Figure 10: skipping. The CIC cold frame is the first after a TF change; the warm frames follow.
+    r.prepare(&other, a.view.step, a.view.mode());
+    let rep = r.prepare(&tf, a.view.step, a.view.mode());
+    let cold = r.render(
+        &cam(0),
+        &RenderOptions {
+            skip: Skip::All,
+            ..base
+        },
+    );
+    let cold_s = cold.counters.render_s + cold.counters.prerender_s;
+    let modes = [
+        SkipArg::None,
+        SkipArg::Bricks,
+        SkipArg::Octree,
+        SkipArg::All,
+    ];
+    let mut times = vec![Vec::new(); 4];
+    let mut samples = [0u64; 4];
+    for i in 0..frames {
+        for (m, &mode) in modes.iter().enumerate() {
+            let f = r.render(
+                &cam(i),
+                &RenderOptions {
+                    skip: skip_of(mode),
+                    ..base
+                },
+            );
+            times[m].push(f.counters.render_s + f.counters.prerender_s);
+            samples[m] = f.counters.samples_taken;
+        }
+        log(format!(
+            "  frame {i}: none {:.3} s, bricks {:.3} s, octree {:.3} s, all {:.3} s",
+            times[0][i], times[1][i], times[2][i], times[3][i]
+        ));
+    }
+    let mut it = times.into_iter().zip(samples).map(|(t, s)| summarize(t, s));
+    let (none, bricks, octree, all) = (
+        it.next().unwrap(),
+        it.next().unwrap(),
+        it.next().unwrap(),
+        it.next().unwrap(),
+    );
+    let speedup_all_vs_none = none.median_s / all.median_s;
+
+    // Counters of one warm frame with everything on.
+    let counters = r.render(&cam(0), &base).counters;
+
+    // Threads: one against all cores, alternately.
+    let count = rayon::current_num_threads();
+    let (mut one, mut many) = (Vec::new(), Vec::new());
+    for i in 0..frames {
+        let f = r.render(
+            &cam(i),
+            &RenderOptions {
+                threads: Some(1),
+                ..base
+            },
+        );
+        one.push(f.counters.render_s + f.counters.prerender_s);
+        let f = r.render(
+            &cam(i),
+            &RenderOptions {
+                threads: Some(count),
+                ..base
+            },
+        );
+        many.push(f.counters.render_s + f.counters.prerender_s);
+    }
+    let (one_s, all_s) = (median(&mut one), median(&mut many));
+    log(format!(
+        "threads: 1 → {one_s:.3} s, {count} → {all_s:.3} s ({:.2}x)",
+        one_s / all_s
+    ));
+
+    // Figure 8: gradient caching over steps and zooms.
+    let steps: &[f32] = if a.quick {
+        &[1.0, 0.5]
+    } else {
+        &[1.0, 0.5, 0.25, 0.125]
+    };
+    let zooms: &[f64] = if a.quick {
+        &[1.0, 2.0]
+    } else {
+        &[0.5, 1.0, 2.0]
+    };
+    let cache_frames = if a.quick { 1 } else { 3 };
+    let mut rows = Vec::new();
+    for &step in steps {
+        r.prepare(&tf, step, a.view.mode());
+        for &zoom in zooms {
+            let mut t3 = [Vec::new(), Vec::new(), Vec::new()];
+            for i in 0..cache_frames {
+                let c = cam(i).with_zoom(Zoom::Factor(zoom));
+                for (k, gc) in [
+                    GradientCache::None,
+                    GradientCache::Cell,
+                    GradientCache::Brick,
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    let f = r.render(
+                        &c,
+                        &RenderOptions {
+                            gradient_cache: gc,
+                            ..base
+                        },
+                    );
+                    t3[k].push(f.counters.render_s + f.counters.prerender_s);
+                }
+            }
+            let [n, c, b] = t3.map(|mut v| median(&mut v));
+            log(format!("gradient cache, zoom {zoom}, step {step}: none {n:.3} s, cell {c:.3} s, brick {b:.3} s ({:.2}x)", n / b));
+            rows.push(CacheRow {
+                zoom,
+                step,
+                none_s: n,
+                cell_s: c,
+                brick_s: b,
+                speedup_brick_vs_none: n / b,
+            });
+        }
+    }
+    r.prepare(&tf, a.view.step, a.view.mode());
+    let bytes = r.accel_bytes();
+    let out = Out {
+        input: a.input.input.clone(),
+        tf: tf.name.clone(),
+        size: [w, h],
+        step: a.view.step,
+        volume: VolumeOut {
+            dims: vol.dims(),
+            bytes: vol.storage_bytes(),
+            voxel_bytes: vol.voxel_bytes(),
+        },
+        accel: AccelOut {
+            bytes: bytes.total(),
+            percent: 100.0 * bytes.total() as f64 / vol.storage_bytes() as f64,
+            percent_of_voxels: 100.0 * bytes.total() as f64 / vol.voxel_bytes() as f64,
+            parts: bytes,
+        },
+        load_s,
+        preprocess_s,
+        classify_s,
+        classify_visible_bricks: visible,
+        skip: SkipOut {
+            speedup_all_vs_none,
+            none,
+            bricks,
+            octree,
+            all: SkipAll {
+                median_s: all.median_s,
+                min_s: all.min_s,
+                max_s: all.max_s,
+                samples_taken: all.samples_taken,
+                cold_s,
+                cold_cic_reset_bricks: rep.cic_reset,
+            },
+        },
+        gradient_cache: rows,
+        threads: ThreadsOut {
+            one_s,
+            all_s,
+            count,
+            speedup: one_s / all_s,
+        },
+        counters,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        print_tables(&out);
+    }
     Ok(())
 }
-#[derive(clap::Args)]
-pub(crate) struct BenchArgs {}
+
+fn print_tables(o: &Out) {
+    println!(
+        "## {} — {}x{} px, step {}, TF {}",
+        o.input, o.size[0], o.size[1], o.step, o.tf
+    );
+    println!();
+    println!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | pre-processing s | classification ms |");
+    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| {}x{}x{} | {} | {} | {:.2} / {:.2} | {:.3} | {:.3} | {:.1} |",
+        o.volume.dims[0],
+        o.volume.dims[1],
+        o.volume.dims[2],
+        o.volume.bytes,
+        o.accel.bytes,
+        o.accel.percent,
+        o.accel.percent_of_voxels,
+        o.load_s,
+        o.preprocess_s,
+        o.classify_s * 1e3
+    );
+    println!();
+    println!("Figure 10 (median frame seconds, min–max):");
+    println!();
+    println!("| none | bricks (TBR) | octree (TBR+OPR) | all (TBR+OPR+CIC) warm | all, CIC cold | all vs none |");
+    println!("|---|---|---|---|---|---|");
+    let s = &o.skip;
+    let f = |r: &SkipResult| format!("{:.3} ({:.3}–{:.3})", r.median_s, r.min_s, r.max_s);
+    println!(
+        "| {} | {} | {} | {:.3} ({:.3}–{:.3}) | {:.3} | {:.2}x |",
+        f(&s.none),
+        f(&s.bricks),
+        f(&s.octree),
+        s.all.median_s,
+        s.all.min_s,
+        s.all.max_s,
+        s.all.cold_s,
+        s.speedup_all_vs_none
+    );
+    println!();
+    println!("Figure 8 (gradient cache, median frame seconds):");
+    println!();
+    println!("| zoom | step | none | per cell | per brick | brick vs none |");
+    println!("|---|---|---|---|---|---|");
+    for r in &o.gradient_cache {
+        println!(
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2}x |",
+            r.zoom, r.step, r.none_s, r.cell_s, r.brick_s, r.speedup_brick_vs_none
+        );
+    }
+    println!();
+    println!(
+        "Threads: 1 → {:.3} s, {} → {:.3} s: {:.2}x",
+        o.threads.one_s, o.threads.count, o.threads.all_s, o.threads.speedup
+    );
+    println!();
+    println!(
+        "Counters (one warm frame, everything on): {}",
+        serde_json::to_string(&o.counters).unwrap_or_default()
+    );
+}

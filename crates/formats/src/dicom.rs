@@ -81,6 +81,7 @@ fn tag_name(tag: dicom_core::Tag) -> String {
 }
 
 fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, String> {
+    crate::dicom_guard::check(path)?;
     let opts = OpenFileOptions::new();
     let opts = if header_only {
         opts.read_until(tags::PIXEL_DATA)

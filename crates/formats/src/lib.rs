@@ -8,6 +8,7 @@
 
 mod convert;
 mod dicom;
+mod dicom_guard;
 mod error;
 mod metaimage;
 mod nifti;

@@ -27,61 +27,11 @@ impl GradientFilter {
     }
 }
 
-/// Weights of the 27-neighbourhood (index `(dz+1)·9 + (dy+1)·3 + (dx+1)`) for each gradient component.
-struct Weights {
-    x: [f32; 27],
-    y: [f32; 27],
-    z: [f32; 27],
-}
-
-const fn weights(neumann: bool) -> Weights {
-    let mut w = Weights {
-        x: [0.0; 27],
-        y: [0.0; 27],
-        z: [0.0; 27],
-    };
-    // Σ w·d_x² over the 18 neighbours with d_x ≠ 0 for w = 1/|d|: 2·1 + 8/√2 + 8/√3.
-    let inv_sqrt2 = 0.707_106_781_186_547_5f64;
-    let inv_sqrt3 = 0.577_350_269_189_625_8f64;
-    let neumann_norm = 2.0 + 8.0 * inv_sqrt2 + 8.0 * inv_sqrt3;
-    let mut i = 0;
-    while i < 27 {
-        let d = [
-            (i % 3) as i32 - 1,
-            ((i / 3) % 3) as i32 - 1,
-            (i / 9) as i32 - 1,
-        ];
-        let nz = (d[0] != 0) as i32 + (d[1] != 0) as i32 + (d[2] != 0) as i32;
-        let mut axis = 0;
-        while axis < 3 {
-            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
-            let v = if neumann {
-                let wd = match nz {
-                    1 => 1.0,
-                    2 => inv_sqrt2,
-                    3 => inv_sqrt3,
-                    _ => 0.0,
-                };
-                wd * d[axis] as f64 / neumann_norm
-            } else {
-                let sa = if d[a] == 0 { 2.0 } else { 1.0 };
-                let sb = if d[b] == 0 { 2.0 } else { 1.0 };
-                sa * sb * d[axis] as f64 / 32.0
-            };
-            match axis {
-                0 => w.x[i] = v as f32,
-                1 => w.y[i] = v as f32,
-                _ => w.z[i] = v as f32,
-            }
-            axis += 1;
-        }
-        i += 1;
-    }
-    w
-}
-
-static SOBEL: Weights = weights(false);
-static NEUMANN: Weights = weights(true);
+/// 1/√2 and 1/√3: Neumann weights of edge and corner neighbours (`1/|d|`).
+const INV_SQRT2: f32 = std::f32::consts::FRAC_1_SQRT_2;
+const INV_SQRT3: f32 = 0.577_350_26;
+/// Σ w·d_x² over the 18 neighbours with d_x ≠ 0 for w = 1/|d|: 2·1 + 8/√2 + 8/√3.
+const NEUMANN_NORM: f32 = 2.0 + 8.0 * INV_SQRT2 + 8.0 * INV_SQRT3;
 
 /// The gradient (in stored units per voxel, voxel-index axes) at grid point `(x, y, z)`, each coordinate in
 /// `0 ..= n` (the addressing clamps the stencil to the volume).
@@ -94,53 +44,66 @@ pub fn gradient_at(
     y: i32,
     z: i32,
 ) -> [f32; 3] {
-    match filter {
-        GradientFilter::Central => {
-            let f = |dx: i32, dy: i32, dz: i32| data[addr.index(x + dx, y + dy, z + dz)] as f32;
-            [
-                (f(1, 0, 0) - f(-1, 0, 0)) * 0.5,
-                (f(0, 1, 0) - f(0, -1, 0)) * 0.5,
-                (f(0, 0, 1) - f(0, 0, -1)) * 0.5,
-            ]
-        }
-        GradientFilter::Sobel | GradientFilter::Neumann => {
-            let w = if filter == GradientFilter::Sobel {
-                &SOBEL
-            } else {
-                &NEUMANN
-            };
-            let ax = [
-                addr.x[x as usize],
-                addr.x[x as usize + 1],
-                addr.x[x as usize + 2],
-            ];
-            let ay = [
-                addr.y[y as usize],
-                addr.y[y as usize + 1],
-                addr.y[y as usize + 2],
-            ];
-            let az = [
-                addr.z[z as usize],
-                addr.z[z as usize + 1],
-                addr.z[z as usize + 2],
-            ];
-            let mut g = [0.0f32; 3];
-            let mut i = 0;
-            for zz in az {
-                for yy in ay {
-                    let row = zz + yy;
-                    for xx in ax {
-                        let v = data[(row + xx) as usize] as f32;
-                        g[0] += w.x[i] * v;
-                        g[1] += w.y[i] * v;
-                        g[2] += w.z[i] * v;
-                        i += 1;
-                    }
-                }
+    if filter == GradientFilter::Central {
+        let f = |dx: i32, dy: i32, dz: i32| data[addr.index(x + dx, y + dy, z + dz)] as f32;
+        return [
+            (f(1, 0, 0) - f(-1, 0, 0)) * 0.5,
+            (f(0, 1, 0) - f(0, -1, 0)) * 0.5,
+            (f(0, 0, 1) - f(0, 0, -1)) * 0.5,
+        ];
+    }
+    let ax = [
+        addr.x[x as usize],
+        addr.x[x as usize + 1],
+        addr.x[x as usize + 2],
+    ];
+    let ay = [
+        addr.y[y as usize],
+        addr.y[y as usize + 1],
+        addr.y[y as usize + 2],
+    ];
+    let az = [
+        addr.z[z as usize],
+        addr.z[z as usize + 1],
+        addr.z[z as usize + 2],
+    ];
+    // n[dz][dy][dx], offsets −1, 0, +1.
+    let mut n = [[[0f32; 3]; 3]; 3];
+    for (k, zz) in az.iter().enumerate() {
+        for (j, yy) in ay.iter().enumerate() {
+            let row = zz + yy;
+            for (i, xx) in ax.iter().enumerate() {
+                n[k][j][i] = data[(row + xx) as usize] as f32;
             }
-            g
         }
     }
+    // Central differences along each axis over the 3×3 cross-section: d[a][b] at the other two offsets a, b.
+    let mut dx = [[0f32; 3]; 3];
+    let mut dy = [[0f32; 3]; 3];
+    let mut dz = [[0f32; 3]; 3];
+    for a in 0..3 {
+        for b in 0..3 {
+            dx[a][b] = n[a][b][2] - n[a][b][0];
+            dy[a][b] = n[a][2][b] - n[a][0][b];
+            dz[a][b] = n[2][a][b] - n[0][a][b];
+        }
+    }
+    // Weights by how many of the two other offsets are non-zero: centre line, edge lines, corner lines.
+    let combine = |d: &[[f32; 3]; 3], w: [f32; 3], norm: f32| {
+        let edges = d[0][1] + d[2][1] + d[1][0] + d[1][2];
+        let corners = d[0][0] + d[0][2] + d[2][0] + d[2][2];
+        (w[0] * d[1][1] + w[1] * edges + w[2] * corners) / norm
+    };
+    let (w, norm) = match filter {
+        // Sobel: smoothing [1, 2, 1] on both other axes, derivative [−1, 0, 1]: 4·c + 2·e + 1·k over 2·16.
+        GradientFilter::Sobel => ([4.0, 2.0, 1.0], 32.0),
+        _ => ([1.0, INV_SQRT2, INV_SQRT3], NEUMANN_NORM),
+    };
+    [
+        combine(&dx, w, norm),
+        combine(&dy, w, norm),
+        combine(&dz, w, norm),
+    ]
 }
 
 #[cfg(test)]

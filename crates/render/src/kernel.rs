@@ -16,8 +16,23 @@ pub(crate) struct ShadeParams {
     pub light: [f32; 3],
     pub ka: f32,
     pub kd: f32,
-    pub ks: f32,
-    pub shininess: f32,
+    /// `ks · x^shininess` at `x = i / SPEC_STEPS`, for linear interpolation (no `powf` per sample).
+    pub spec: [f32; SPEC_STEPS + 2],
+}
+
+/// Intervals of the specular lookup table.
+pub(crate) const SPEC_STEPS: usize = 256;
+
+impl ShadeParams {
+    /// Tabulates the specular term for `ks` and `shininess`.
+    pub fn spec_table(ks: f32, shininess: f32) -> [f32; SPEC_STEPS + 2] {
+        let mut t = [0f32; SPEC_STEPS + 2];
+        for (i, v) in t.iter_mut().enumerate() {
+            *v =
+                ks * ((i.min(SPEC_STEPS) as f64 / SPEC_STEPS as f64).powf(shininess as f64)) as f32;
+        }
+        t
+    }
 }
 
 /// Everything constant over a frame.
@@ -218,7 +233,9 @@ impl Kernel<'_> {
             .min(1.0);
         let diffuse = s.ka + s.kd * ndl;
         // Headlight: the half vector is the light direction, so N·H = N·L.
-        let spec = s.ks * ndl.powf(s.shininess);
+        let x = ndl * SPEC_STEPS as f32;
+        let i = x as usize;
+        let spec = s.spec[i] + (s.spec[i + 1] - s.spec[i]) * (x - i as f32);
         rgb.map(|c| c * diffuse + spec)
     }
 

@@ -121,6 +121,10 @@ pub struct Counters {
     pub gradients_computed: u64,
     /// Gradients taken from a cache.
     pub gradients_cached: u64,
+    /// Iterations of the sample loop (diagnostic).
+    pub iterations: u64,
+    /// Calls to march a ray through a brick (diagnostic).
+    pub march_calls: u64,
     /// Brick passes (a tile processing one brick).
     pub bricks_visited: u64,
     /// Seconds in pre-rendering (brick list, octree projection).
@@ -143,6 +147,8 @@ impl Counters {
         self.gradients_computed += o.gradients_computed;
         self.gradients_cached += o.gradients_cached;
         self.bricks_visited += o.bricks_visited;
+        self.iterations += o.iterations;
+        self.march_calls += o.march_calls;
     }
 }
 
@@ -312,8 +318,7 @@ impl<'v> Renderer<'v> {
             light: frame.light.map(|v| v as f32),
             ka: state.lut.shading.ambient,
             kd: state.lut.shading.diffuse,
-            ks: state.lut.shading.specular,
-            shininess: state.lut.shading.shininess,
+            spec: ShadeParams::spec_table(state.lut.shading.specular, state.lut.shading.shininess),
         });
         let kernel = Kernel {
             data: self.volume.bricks().data(),

@@ -231,22 +231,23 @@ fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
 }
 
 /// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
-/// or `None` when its level-2 node may be visible.
+/// or `None` when its level-2 node may be visible. The level-2 bit decides (the classification clears the bits
+/// under transparent ancestors); the ancestors only size the jump.
 #[inline(always)]
 fn transparent_node(class: &Classification, b: usize, l: [usize; 3]) -> Option<u32> {
     let bit = |s: usize| ((l[0] >> s) & 1) | (((l[1] >> s) & 1) << 1) | (((l[2] >> s) & 1) << 2);
     let i0 = bit(4);
+    let i1 = (i0 << 3) | bit(3);
+    if class.node_visible(b, (i1 << 3) | bit(2)) {
+        return None;
+    }
     if class.level0(b, i0) == NodeState::Transparent {
         return Some(4);
     }
-    let i1 = (i0 << 3) | bit(3);
     if class.level1_byte(b, i1) == 0 {
         return Some(3);
     }
-    if !class.node_visible(b, (i1 << 3) | bit(2)) {
-        return Some(2);
-    }
-    None
+    Some(2)
 }
 
 /// Advances `ray` through brick `b` until it leaves it, terminates, or ends.
@@ -266,10 +267,12 @@ fn march(
     let skip_octree = matches!(opts.skip, Skip::Octree | Skip::All);
     let use_cic = opts.skip == Skip::All;
     debug_assert_eq!(cache.base, base);
+    c.march_calls += 1;
     let r = ray.setup;
     let mut g8 = [[0.0f32; 3]; 8];
     let mut last_cell = [i32::MIN; 3];
     loop {
+        c.iterations += 1;
         if ray.k >= r.k_end {
             ray.done = true;
             return;
@@ -304,8 +307,12 @@ fn march(
         let cell_index =
             ((local[2] as usize * BRICK) + local[1] as usize) * BRICK + local[0] as usize;
         if use_cic && plan.cic.is_invisible(b, cell_index) {
-            c.skipped_cic += 1;
-            ray.k += 1;
+            // Known-invisible cell: jump out of it with one bit test.
+            let next = exit_k(k, &r, cell, 0)
+                .max(ray.k as i64 + 1)
+                .min(r.k_end as i64) as u32;
+            c.skipped_cic += (next - ray.k) as u64;
+            ray.k = next;
             continue;
         }
         let v = k.corners(cell);
@@ -318,8 +325,11 @@ fn march(
             if k.lut.table.invisible(mn, mx) {
                 plan.cic.mark(b, cell_index);
                 c.cic_marked += 1;
-                c.skipped_cic += 1;
-                ray.k += 1;
+                let next = exit_k(k, &r, cell, 0)
+                    .max(ray.k as i64 + 1)
+                    .min(r.k_end as i64) as u32;
+                c.skipped_cic += (next - ray.k) as u64;
+                ray.k = next;
                 continue;
             }
         }
@@ -346,7 +356,9 @@ fn march(
                                 c.gradients_cached += 8;
                             }
                         }
+                        GradientCache::Brick if cell == last_cell => c.gradients_cached += 8,
                         GradientCache::Brick => {
+                            last_cell = cell;
                             for (i, g) in g8.iter_mut().enumerate() {
                                 let l = [
                                     local[0] as usize + (i & 1),

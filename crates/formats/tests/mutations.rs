@@ -1,0 +1,339 @@
+//! Issue #5: every reader survives thousands of deterministic mutations of the real files (truncations, byte
+//! flips, header-field edits): an error or a volume, never a panic, and never an allocation beyond a bound.
+
+use brickcast_formats::{load, no_progress, ReadOptions};
+use brickcast_testing::data_path;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Counts live and peak heap bytes.
+struct Counting;
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only counts sizes.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let now = LIVE.fetch_add(l.size(), Ordering::Relaxed) + l.size();
+        PEAK.fetch_max(now, Ordering::Relaxed);
+        // SAFETY: same layout contract as the caller's.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        LIVE.fetch_sub(l.size(), Ordering::Relaxed);
+        // SAFETY: `p` came from `alloc` with this layout.
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocation limit given to the readers, bytes.
+const LIMIT: u64 = 512 << 20;
+/// No load may raise the heap by more than this over what was live before it, bytes.
+const PEAK_BOUND: usize = 1 << 30;
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// Mutations of `data`: truncations, byte flips (in the first `head` bytes and anywhere), and, for text
+/// headers, numeric field edits.
+fn mutations(data: &[u8], head: usize, n: usize, seed: u64, text_header: bool) -> Vec<Vec<u8>> {
+    let mut rng = Rng(seed);
+    let mut out = Vec::with_capacity(n);
+    let head = head.min(data.len());
+    let evil = [
+        "0",
+        "-1",
+        "-7",
+        "4294967296",
+        "18446744073709551615",
+        "99999999999",
+        "nan",
+        "inf",
+        "1e308",
+        "",
+        "x",
+        "65536 65536 65536",
+    ];
+    for i in 0..n {
+        let mut d = data.to_vec();
+        match i % 4 {
+            0 => d.truncate(rng.below(data.len())),
+            1 => {
+                for _ in 0..1 + rng.below(4) {
+                    let p = rng.below(head);
+                    d[p] ^= 1 << rng.below(8);
+                }
+            }
+            2 => {
+                let p = rng.below(d.len());
+                d[p] = rng.next() as u8;
+            }
+            _ if text_header => {
+                // Replace one run of digits in the header with an evil value.
+                let starts: Vec<usize> = (0..head)
+                    .filter(|&k| d[k].is_ascii_digit() && (k == 0 || !d[k - 1].is_ascii_digit()))
+                    .collect();
+                if let Some(&s) = starts.get(rng.below(starts.len())) {
+                    let mut e = s;
+                    while e < head && (d[e].is_ascii_digit() || d[e] == b'.') {
+                        e += 1;
+                    }
+                    let v = evil[rng.below(evil.len())].as_bytes();
+                    d.splice(s..e, v.iter().copied());
+                }
+            }
+            _ => {
+                // Binary header: overwrite an aligned 2- or 4-byte field with an extreme value.
+                let p = rng.below(head.saturating_sub(4)) & !1;
+                let v: [u8; 4] = match rng.below(4) {
+                    0 => [0xff; 4],
+                    1 => [0; 4],
+                    2 => 0x7fff_ffffu32.to_le_bytes(),
+                    _ => 0x8000_0000u32.to_le_bytes(),
+                };
+                let w = if rng.below(2) == 0 { 2 } else { 4 };
+                d[p..p + w].copy_from_slice(&v[..w]);
+            }
+        }
+        out.push(d);
+    }
+    out
+}
+
+/// Runs the reader on every mutation written to `target`; returns (volumes, errors).
+/// Serializes the tests: the allocation counters are process-wide.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn run(label: &str, target: &Path, input: &Path, muts: Vec<Vec<u8>>) -> (usize, usize) {
+    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let opts = ReadOptions {
+        limit_bytes: LIMIT,
+        ..Default::default()
+    };
+    let (mut ok, mut err) = (0, 0);
+    for (i, m) in muts.into_iter().enumerate() {
+        std::fs::write(target, &m).unwrap();
+        let before = LIVE.load(Ordering::Relaxed);
+        PEAK.store(before, Ordering::Relaxed);
+        let r = std::panic::catch_unwind(|| {
+            load(input.to_str().unwrap(), &opts, &no_progress).map(|_| ())
+        });
+        let peak = PEAK.load(Ordering::Relaxed).saturating_sub(before);
+        match r {
+            Ok(Ok(())) => ok += 1,
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                assert!(!msg.is_empty());
+                err += 1;
+            }
+            Err(_) => panic!(
+                "{label}: mutation {i} panicked; saved as {}",
+                keep(label, i, &m)
+            ),
+        }
+        assert!(
+            peak <= PEAK_BOUND,
+            "{label}: mutation {i} allocated {peak} bytes; saved as {}",
+            keep(label, i, &m)
+        );
+    }
+    eprintln!("{label}: {ok} loaded, {err} clean errors");
+    (ok, err)
+}
+
+/// Saves a failing mutation for the regression corpus.
+fn keep(label: &str, i: usize, m: &[u8]) -> String {
+    let p = std::env::temp_dir().join(format!("brickcast-crasher-{label}-{i}"));
+    std::fs::write(&p, m).unwrap();
+    p.display().to_string()
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("brickcast-mut-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    std::fs::create_dir_all(&p).unwrap();
+    p
+}
+
+#[test]
+fn dicom_slice_mutations() {
+    let Some(dir) = data_path("lidc-chest-ct-dicom/dicom") else {
+        return;
+    };
+    let Some(mr) = data_path("sag-anon-mr-dicom") else {
+        return;
+    };
+    let d = tmp("dicom");
+    for (src, n, seed) in [
+        (dir.join("000100.dcm"), 400, 1),
+        (
+            mr.join(
+                std::fs::read_dir(&mr)
+                    .unwrap()
+                    .map(|e| e.unwrap().file_name())
+                    .find(|n| n.to_string_lossy().ends_with(".dcm"))
+                    .unwrap(),
+            ),
+            400,
+            2,
+        ),
+    ] {
+        let data = std::fs::read(&src).unwrap();
+        let target = d.join("slice.dcm");
+        let (_, err) = run("dicom", &target, &d, mutations(&data, 2048, n, seed, false));
+        assert!(err > 0);
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn nifti_mutations() {
+    let Some(src) = data_path("totalseg-ct-nifti/example_ct.nii.gz") else {
+        return;
+    };
+    let gz = std::fs::read(&src).unwrap();
+    let mut raw = Vec::new();
+    std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&gz[..]), &mut raw).unwrap();
+    let d = tmp("nifti");
+    run(
+        "nifti",
+        &d.join("m.nii"),
+        &d.join("m.nii"),
+        mutations(&raw, 352, 500, 3, false),
+    );
+    run(
+        "nifti.gz",
+        &d.join("m.nii.gz"),
+        &d.join("m.nii.gz"),
+        mutations(&gz, 64, 200, 4, false),
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn nrrd_mutations() {
+    let Some(src) = data_path("pyradiomics-brain-mr-nrrd/brain1_image.nrrd") else {
+        return;
+    };
+    let data = std::fs::read(&src).unwrap();
+    let head = data.windows(2).position(|w| w == b"\n\n").unwrap_or(400) + 2;
+    let d = tmp("nrrd");
+    run(
+        "nrrd",
+        &d.join("m.nrrd"),
+        &d.join("m.nrrd"),
+        mutations(&data, head, 400, 5, true),
+    );
+    // A detached header with its %d file list, beside copies of the slices.
+    let hs = data_path("vtk-headsq-raw").unwrap();
+    for i in 1..=93 {
+        std::fs::copy(
+            hs.join(format!("quarter.{i}")),
+            d.join(format!("quarter.{i}")),
+        )
+        .unwrap();
+    }
+    let nhdr = std::fs::read(hs.join("quarter.nhdr")).unwrap();
+    run(
+        "nhdr",
+        &d.join("m.nhdr"),
+        &d.join("m.nhdr"),
+        mutations(&nhdr, nhdr.len(), 300, 6, true),
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn metaimage_mutations() {
+    let Some(src) = data_path("vtkjs-lidc2-ct-mha/LIDC2.mha") else {
+        return;
+    };
+    let data = std::fs::read(&src).unwrap();
+    let head = data
+        .windows(20)
+        .position(|w| w == b"ElementDataFile = LO")
+        .map(|p| p + 26)
+        .unwrap_or(500);
+    let d = tmp("mha");
+    run(
+        "mha",
+        &d.join("m.mha"),
+        &d.join("m.mha"),
+        mutations(&data, head, 400, 7, true),
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn regression_absurd_headers_are_clean_errors() {
+    // Hand-made crashers of the kind the mutations find: each must be an error naming the field.
+    let d = tmp("abs");
+    let cases: [(&str, &[u8], &str); 4] = [
+        ("a.nrrd", b"NRRD0004\ntype: short\ndimension: 3\nsizes: 100000 100000 100000\nencoding: raw\n\n", "dims"),
+        ("b.mha", b"NDims = 3\nDimSize = 4294967295 4294967295 4294967295\nElementType = MET_SHORT\nElementDataFile = LOCAL\n", "dims"),
+        ("c.nrrd", b"NRRD0004\ntype: short\ndimension: 3\nsizes: 2 2 2\nspacings: 1 nan 1\nencoding: raw\n\n\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0", "spacings"),
+        ("d.nhdr", b"NRRD0004\ntype: short\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: ../../etc/passwd\n", "data file"),
+    ];
+    for (name, body, field) in cases {
+        let p = d.join(name);
+        std::fs::write(&p, body).unwrap();
+        let e = load(
+            p.to_str().unwrap(),
+            &ReadOptions {
+                limit_bytes: LIMIT,
+                ..Default::default()
+            },
+            &no_progress,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(field) && e.contains(name), "{name}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn regression_dicom_crashers_found_by_mutation() {
+    // Two mutations once made dicom-rs allocate over a gigabyte: a VR byte flipped to an unknown VR, and an
+    // SH element turned into SL with a length (10) that is no multiple of 4. Both are now clean errors.
+    let Some(dir) = data_path("sag-anon-mr-dicom") else {
+        return;
+    };
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "dcm"))
+        .collect();
+    names.sort();
+    let data = std::fs::read(&names[0]).unwrap();
+    // (0008,0050) AccessionNumber, "SH": find its VR bytes.
+    let at = data
+        .windows(6)
+        .position(|w| w == [0x08, 0x00, 0x50, 0x00, b'S', b'H'])
+        .expect("AccessionNumber")
+        + 4;
+    let d = tmp("crashers");
+    let target = d.join("slice.dcm");
+    let mut unknown = data.clone();
+    unknown[at] = b']';
+    let mut misaligned = data.clone();
+    misaligned[at + 1] = b'L';
+    let (ok, err) = run("dicom-crashers", &target, &d, vec![unknown, misaligned]);
+    assert_eq!((ok, err), (0, 2));
+    let _ = std::fs::remove_dir_all(&d);
+}

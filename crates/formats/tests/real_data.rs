@@ -1,0 +1,361 @@
+//! Issue #5: `info` facts of every dataset in ../shared/data match its README.txt, DICOM traps included.
+
+use brickcast_formats::{load, no_progress, FormatError, LoadReport, ReadOptions};
+use brickcast_testing::data_path;
+use brickcast_volume::Volume;
+use std::path::{Path, PathBuf};
+
+fn open(rel: &str) -> Option<(Volume, LoadReport)> {
+    let p = data_path(rel)?;
+    Some(
+        load(p.to_str().unwrap(), &ReadOptions::default(), &no_progress)
+            .unwrap_or_else(|e| panic!("{rel}: {e}")),
+    )
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol
+}
+
+fn assert_geometry(v: &Volume, dims: [usize; 3], spacing: [f64; 3], range: (f64, f64)) {
+    assert_eq!(v.dims(), dims);
+    for i in 0..3 {
+        assert!(
+            close(v.spacing()[i], spacing[i], 1e-3),
+            "spacing {:?} vs {spacing:?}",
+            v.spacing()
+        );
+    }
+    let (lo, hi) = v.value_range();
+    assert!(
+        close(lo, range.0, 0.01) && close(hi, range.1, 0.01),
+        "value range {lo}..{hi} vs {range:?}"
+    );
+}
+
+#[test]
+fn lidc_chest_ct() {
+    let Some((v, r)) = open("lidc-chest-ct-dicom/dicom") else {
+        return;
+    };
+    assert_geometry(
+        &v,
+        [512, 512, 275],
+        [0.78125, 0.78125, 1.0],
+        (-1000.0, 1979.0),
+    );
+    assert_eq!(
+        (r.format.as_str(), r.files_read, r.files_skipped.len()),
+        ("dicom", 275, 1)
+    );
+    assert_eq!(v.metadata.modality.as_deref(), Some("CT"));
+    let m = v.world_from_voxel().m;
+    // Plain axial, first slice at (-201.0, -59.0, -679.8): slices sorted by position, z ascending.
+    assert!(
+        close(m[0][3], -201.0, 1e-3) && close(m[1][3], -59.0, 1e-3) && close(m[2][3], -679.8, 1e-3)
+    );
+    assert!(close(m[2][2], 1.0, 1e-6));
+}
+
+#[test]
+fn ge_tilted_ct_with_variable_spacing() {
+    let Some((v, r)) = open("dcmqa-ct-tilt-dicom/In/GE") else {
+        return;
+    };
+    assert_eq!(r.files_read, 28);
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("variable slice spacing") && n.contains("resampled")),
+        "{:?}",
+        r.notes
+    );
+    assert!(
+        r.notes.iter().any(|n| n.contains("gantry tilt 18.5")),
+        "{:?}",
+        r.notes
+    );
+    assert_eq!(&v.dims()[..2], &[512, 512]);
+    // Values already HU, signed: -1500 .. 2121 (resampling interpolates between slices, so the maximum can
+    // only shrink).
+    let (lo, hi) = v.value_range();
+    assert_eq!(lo, -1500.0);
+    assert!(hi <= 2121.0 && hi > 2000.0);
+    // The tilt shears the slice axis: IOP 1\0\0\0\0.948\-0.317, slices stepping along z but also along y.
+    let m = v.world_from_voxel().m;
+    assert!(close(m[1][1], 0.4883 * 0.948, 1e-3) && close(m[2][1], -0.4883 * 0.317, 1e-3));
+    assert!(
+        m[1][2].abs() < 1e-6 && m[2][2] > 1.0,
+        "slice step {:?}",
+        [m[0][2], m[1][2], m[2][2]]
+    );
+    // --no-resample turns variable spacing into an error that names it.
+    let p = data_path("dcmqa-ct-tilt-dicom/In/GE").unwrap();
+    let e = load(
+        p.to_str().unwrap(),
+        &ReadOptions {
+            resample: false,
+            ..Default::default()
+        },
+        &no_progress,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("variable slice spacing"), "{e}");
+}
+
+#[test]
+fn oblique_sagittal_mr() {
+    let Some((v, r)) = open("sag-anon-mr-dicom") else {
+        return;
+    };
+    assert_geometry(&v, [256, 256, 192], [0.859375, 0.859375, 0.9], (0.0, 713.0));
+    assert_eq!(r.files_read, 192);
+    // world_from_voxel columns: IOP row direction × column spacing, IOP column direction × row spacing, and
+    // the slice step, which for this series is along the normal (row × column) at 0.9 mm.
+    let iop = [0.0538, 0.9650, 0.2566, 0.0181, 0.2560, -0.9665];
+    let m = v.world_from_voxel().m;
+    for i in 0..3 {
+        assert!(close(m[i][0], iop[i] * 0.859375, 2e-3), "column 0: {:?}", m);
+        assert!(
+            close(m[i][1], iop[3 + i] * 0.859375, 2e-3),
+            "column 1: {:?}",
+            m
+        );
+    }
+    let n = [
+        iop[1] * iop[5] - iop[2] * iop[4],
+        iop[2] * iop[3] - iop[0] * iop[5],
+        iop[0] * iop[4] - iop[1] * iop[3],
+    ];
+    let step = [m[0][2], m[1][2], m[2][2]];
+    let along = step.iter().zip(n).map(|(a, b)| a * b).sum::<f64>();
+    assert!(
+        close(along.abs(), 0.9, 2e-3),
+        "slice step {step:?} along the normal {along}"
+    );
+}
+
+#[test]
+fn nifti_int32_ct_and_int16_cta() {
+    if let Some((v, r)) = open("totalseg-ct-nifti/example_ct.nii.gz") {
+        assert_geometry(&v, [122, 101, 112], [3.0, 3.0, 3.0], (-1207.0, 3382.0));
+        assert_eq!(r.dtype, "i32");
+        // RAS affine turned LPS: x and y flip sign.
+        assert!(v.world_from_voxel().m[0][0] < 0.0 && v.world_from_voxel().m[1][1] < 0.0);
+    }
+    if let Some((v, r)) = open("totalseg-ct-nifti/ct_cropped.nii.gz") {
+        assert_geometry(&v, [120, 126, 164], [1.5, 1.5, 1.5], (-1078.0, 3343.0));
+        assert_eq!(r.dtype, "i16");
+    }
+}
+
+#[test]
+fn nifti_uint8_with_scl_slope() {
+    let Some((v, r)) = open("prism-avm-cta-nifti/AVM.nii.gz") else {
+        return;
+    };
+    assert_geometry(&v, [337, 319, 154], [0.5469, 0.5469, 1.0], (0.0, 563.2));
+    assert!(close(r.rescale[0], 2.2086, 1e-4));
+    assert_eq!(r.dtype, "u8");
+}
+
+#[test]
+fn nifti_mni_template() {
+    let Some((v, _)) =
+        open("nilearn-mni152-t1-nifti/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz")
+    else {
+        return;
+    };
+    assert_geometry(&v, [197, 233, 189], [1.0, 1.0, 1.0], (0.0, 255.0));
+}
+
+#[test]
+fn nrrd_gzip_anisotropic_mr() {
+    let Some((v, r)) = open("pyradiomics-brain-mr-nrrd/brain1_image.nrrd") else {
+        return;
+    };
+    assert_geometry(&v, [256, 256, 25], [0.78125, 0.78125, 6.5], (0.0, 3057.0));
+    assert_eq!(r.format, "nrrd");
+    // space directions (0.78,0,0) (0,-0.78,0) (0,0,6.5) in LPS.
+    assert!(v.world_from_voxel().m[1][1] < 0.0);
+}
+
+#[test]
+fn nrrd_detached_slice_list() {
+    let Some((v, r)) = open("vtk-headsq-raw/quarter.nhdr") else {
+        return;
+    };
+    assert_geometry(&v, [64, 64, 93], [3.2, 3.2, 1.5], (0.0, 3926.0));
+    assert_eq!(r.files_read, 93);
+}
+
+#[test]
+fn metaimage_zlib_with_direction_matrix() {
+    let Some((v, r)) = open("vtkjs-lidc2-ct-mha/LIDC2.mha") else {
+        return;
+    };
+    assert_geometry(&v, [256, 256, 133], [1.40625, 1.40625, 2.5], (0.0, 255.0));
+    assert_eq!(r.format, "metaimage");
+    let m = v.world_from_voxel().m;
+    // TransformMatrix flips y and z.
+    assert!(m[1][1] < 0.0 && m[2][2] < 0.0);
+    assert!(close(m[1][3], 360.0, 1e-6));
+}
+
+/// A temporary folder removed on drop.
+struct TempDir(PathBuf);
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("brickcast-test-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+}
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The LIDC slice files in slice order (by ImagePositionPatient z, read here independently of the loader).
+fn lidc_files() -> Option<Vec<PathBuf>> {
+    let d = data_path("lidc-chest-ct-dicom/dicom")?;
+    let mut v: Vec<(f64, PathBuf)> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "dcm"))
+        .map(|p| {
+            let o = dicom_object::OpenFileOptions::new()
+                .read_until(dicom_dictionary_std::tags::PIXEL_DATA)
+                .open_file(&p)
+                .unwrap();
+            let ipp = o
+                .element(dicom_dictionary_std::tags::IMAGE_POSITION_PATIENT)
+                .unwrap()
+                .to_multi_float64()
+                .unwrap();
+            (ipp[2], p)
+        })
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some(v.into_iter().map(|x| x.1).collect())
+}
+
+fn load_dir(d: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {
+    load(d.to_str().unwrap(), opts, &no_progress)
+}
+
+#[test]
+fn assembled_folders_shuffled_missing_duplicate_foreign_and_two_series() {
+    let Some(files) = lidc_files() else { return };
+    let Some(mr) = data_path("sag-anon-mr-dicom") else {
+        return;
+    };
+    let first40 = &files[100..140];
+    // Shuffled names (reverse order, names that sort against the slice order) plus a README and garbage.
+    let t = TempDir::new("shuffle");
+    for (i, f) in first40.iter().enumerate() {
+        std::fs::copy(f, t.0.join(format!("img{:03}", 40 - i))).unwrap();
+    }
+    std::fs::write(t.0.join("README.txt"), "not dicom").unwrap();
+    std::fs::write(t.0.join("zero.dcm"), b"").unwrap();
+    let (v, r) = load_dir(&t.0, &ReadOptions::default()).unwrap();
+    assert_eq!(v.dims(), [512, 512, 40]);
+    assert_eq!(r.files_skipped.len(), 2);
+    assert!(
+        close(v.world_from_voxel().m[2][3], -579.8, 1e-3),
+        "sorted by position, not by name: {:?}",
+        v.world_from_voxel()
+    );
+    // A missing slice: detected, reported and resampled.
+    std::fs::remove_file(t.0.join("img020")).unwrap();
+    let (v, r) = load_dir(&t.0, &ReadOptions::default()).unwrap();
+    assert!(
+        r.notes.iter().any(|n| n.contains("missing slice")),
+        "{:?}",
+        r.notes
+    );
+    assert_eq!(v.dims()[2], 40);
+    assert!(load_dir(
+        &t.0,
+        &ReadOptions {
+            resample: false,
+            ..Default::default()
+        }
+    )
+    .unwrap_err()
+    .to_string()
+    .contains("missing slice"));
+    // A duplicated slice: detected and dropped.
+    std::fs::copy(&first40[5], t.0.join("dup")).unwrap();
+    std::fs::copy(&first40[19], t.0.join("img020")).unwrap();
+    let (v, r) = load_dir(&t.0, &ReadOptions::default()).unwrap();
+    assert_eq!(v.dims()[2], 40);
+    assert!(
+        r.notes.iter().any(|n| n.contains("duplicate")),
+        "{:?}",
+        r.notes
+    );
+    // Two series in one folder: the larger is taken, the other listed and selectable.
+    let mut mrs: Vec<PathBuf> = std::fs::read_dir(&mr)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "dcm"))
+        .collect();
+    // Named by instance number, which follows the slice order in this series.
+    mrs.sort();
+    mrs.truncate(30);
+    for (i, f) in mrs.iter().enumerate() {
+        std::fs::copy(f, t.0.join(format!("mr{i}"))).unwrap();
+    }
+    let (v, r) = load_dir(&t.0, &ReadOptions::default()).unwrap();
+    assert_eq!(r.series.len(), 2);
+    assert_eq!(v.dims(), [512, 512, 40]);
+    let (v, _) = load_dir(
+        &t.0,
+        &ReadOptions {
+            series: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(v.dims(), [256, 256, 30]);
+    assert!(load_dir(
+        &t.0,
+        &ReadOptions {
+            series: Some(5),
+            ..Default::default()
+        }
+    )
+    .is_err());
+}
+
+#[test]
+fn folder_without_slices_is_an_error() {
+    let t = TempDir::new("empty");
+    std::fs::write(t.0.join("a.txt"), "hello").unwrap();
+    let e = load_dir(&t.0, &ReadOptions::default()).unwrap_err();
+    assert!(matches!(e, FormatError::NoVolume { .. }), "{e}");
+    assert!(
+        e.to_string().contains("a.txt"),
+        "the error names the file: {e}"
+    );
+}
+
+#[test]
+fn phantom_orientation_is_known() {
+    let (v, r) = load("demo:64x64x64", &ReadOptions::default(), &no_progress).unwrap();
+    assert_eq!(r.format, "phantom");
+    let m = v.world_from_voxel();
+    // Voxel x → patient left, y → posterior, z → superior (LPS), centred on the origin.
+    assert!(m.m[0][0] > 0.0 && m.m[1][1] > 0.0 && m.m[2][2] > 0.0);
+    let c = m.transform_point([31.5, 31.5, 31.5]);
+    assert!(c.iter().all(|x| x.abs() < 1e-9));
+    // The face (nose) is anterior (low y), the vertex superior (high z).
+    let b = v.bricks();
+    let hu = |x, y, z| v.encoding().to_value(b.voxel([x, y, z]) as f64);
+    assert!(hu(32, 2, 31) > -500.0, "nose at the front");
+    assert!(hu(32, 61, 31) < -900.0, "air at the back");
+    assert!(hu(32, 32, 56) > 500.0, "skull at the top");
+}
