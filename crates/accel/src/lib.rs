@@ -13,6 +13,8 @@
 //! - [`order`]: front-to-back brick orders for the eight view octants.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+// Loops over the three axes index several arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
 
 mod cic;
 mod classify;

@@ -452,7 +452,7 @@ pub(crate) fn load(
     let col_dir = [first.iop[3], first.iop[4], first.iop[5]];
     let normal = cross(row_dir, col_dir);
     let nlen = dot(normal, normal).sqrt();
-    if !(nlen > 0.5) {
+    if nlen.is_nan() || nlen <= 0.5 {
         return Err(FormatError::field(
             &first.path,
             tag_name(tags::IMAGE_ORIENTATION_PATIENT),

@@ -1,5 +1,5 @@
 //! Readers for the scans clinics and labs produce: DICOM series, NIfTI-1, NRRD, MetaImage, raw, and the built-in
-//! phantom `demo`. Every reader yields one [`Volume`] (voxels as `u16` with a [`ValueEncoding`]) and a
+//! phantom `demo`. Every reader yields one [`Volume`] (voxels as `u16` with a [`ValueEncoding`](brickcast_volume::ValueEncoding)) and a
 //! [`LoadReport`] of what was read and skipped.
 //!
 //! Headers are untrusted: every size is checked with checked arithmetic against [`ReadOptions::limit_bytes`]

@@ -248,7 +248,7 @@ fn ras_from_voxel(path: &Path, h: &Header, spacing: [f64; 3]) -> Result<Mat4, Fo
     if h.qform_code > 0 {
         let [b, c, d] = h.quat;
         let a2 = 1.0 - (b * b + c * c + d * d);
-        if !(a2 > -1e-6) || !a2.is_finite() {
+        if !a2.is_finite() || a2 <= -1e-6 {
             return Err(FormatError::field(
                 path,
                 "quatern_b/c/d",

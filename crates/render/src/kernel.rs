@@ -79,7 +79,7 @@ impl Kernel<'_> {
             t_in = t_in.max(a.min(b));
             t_out = t_out.min(a.max(b));
         }
-        if !(t_in <= t_out) {
+        if t_in.is_nan() || t_out.is_nan() || t_in > t_out {
             return None;
         }
         let n = ((t_out - t_in) / self.step - j).floor();

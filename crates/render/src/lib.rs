@@ -12,6 +12,8 @@
 //! ```
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+// Loops over the three axes index several arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
 
 pub mod camera;
 pub mod gradient;

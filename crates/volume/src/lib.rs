@@ -8,6 +8,8 @@
 //! tables ([`Addressing`]), so the volume costs exactly its voxels plus padding.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+// Loops over the three axes index several arrays at once; an index reads best there.
+#![allow(clippy::needless_range_loop)]
 
 mod addressing;
 mod bricked;
@@ -58,7 +60,7 @@ pub enum VolumeError {
     #[error("world_from_voxel is singular or not finite: {matrix:?}")]
     InvalidOrientation {
         /// The matrix given.
-        matrix: [[f64; 4]; 4],
+        matrix: Box<[[f64; 4]; 4]>,
     },
 }
 
@@ -100,7 +102,7 @@ impl Volume {
         }
         if world_from_voxel.inverse().is_none() {
             return Err(VolumeError::InvalidOrientation {
-                matrix: world_from_voxel.m,
+                matrix: Box::new(world_from_voxel.m),
             });
         }
         Ok(Self {
