@@ -213,7 +213,8 @@ mod tests {
         let t = OpacityTable::new(10, &alpha, |_| 0);
         for a in 0..330u16 {
             for b in a..330u16 {
-                let brute = (a..=b).all(|v| !(10..=309).contains(&v) || alpha[(v - 10) as usize] == 0.0);
+                let brute =
+                    (a..=b).all(|v| !(10..=309).contains(&v) || alpha[(v - 10) as usize] == 0.0);
                 assert_eq!(t.invisible(a, b), brute, "[{a}, {b}]");
             }
         }

@@ -56,53 +56,65 @@ impl BrickStats {
         let addr = Addressing::new(vol);
         let (lo, hi) = vol.stored_range();
         let data = vol.data();
-        let counts = vol.brick_counts();
+        // QBH bin of every stored value, so the per-voxel work is one table lookup.
+        let bin_of: Vec<u8> = (lo..=hi).map(|v| qbh_bin(v, lo, hi) as u8).collect();
+        const E: usize = BRICK + 1;
         let per_brick: Vec<(Vec<[u16; 2]>, u32)> = (0..vol.brick_count())
             .into_par_iter()
-            .map(|b| {
-                let bc = vol.brick_coords(b);
-                let base = bc.map(|c| (c * BRICK) as i32);
-                let mut mm = vec![[u16::MAX, 0u16]; NODES_PER_BRICK];
-                let mut qbh = 0u32;
-                let _ = counts;
-                for n in 0..LEVEL_NODES[2] {
-                    let o = node_origin(2, n);
-                    let (mut nlo, mut nhi) = (u16::MAX, 0u16);
-                    for z in 0..=L2_EDGE {
-                        for y in 0..=L2_EDGE {
-                            for x in 0..=L2_EDGE {
-                                let v = data[addr.index(
-                                    base[0] + (o[0] + x) as i32,
-                                    base[1] + (o[1] + y) as i32,
-                                    base[2] + (o[2] + z) as i32,
-                                )];
-                                nlo = nlo.min(v);
-                                nhi = nhi.max(v);
-                                qbh |= 1 << qbh_bin(v, lo, hi);
+            .map_init(
+                || vec![0u16; E * E * E],
+                |block, b| {
+                    let bc = vol.brick_coords(b);
+                    let base = bc.map(|c| c * BRICK);
+                    // The brick's voxels plus the +1 margin on the far faces (neighbour bricks, clamped at the border).
+                    for z in 0..E {
+                        for y in 0..E {
+                            let row = addr.y[base[1] + y + 1] + addr.z[base[2] + z + 1];
+                            let out = &mut block[(z * E + y) * E..(z * E + y + 1) * E];
+                            for (x, o) in out.iter_mut().enumerate() {
+                                *o = data[(row + addr.x[base[0] + x + 1]) as usize];
                             }
                         }
                     }
-                    mm[LEVEL_OFFSET[2] + n] = [nlo, nhi];
-                }
-                // Parents are the union of their children (which already carry the margin).
-                for level in (0..2).rev() {
-                    for n in 0..LEVEL_NODES[level] {
-                        let mut r = [u16::MAX, 0u16];
-                        for c in 0..8 {
-                            let ch = mm[LEVEL_OFFSET[level + 1] + n * 8 + c];
-                            r = [r[0].min(ch[0]), r[1].max(ch[1])];
-                        }
-                        mm[LEVEL_OFFSET[level] + n] = r;
+                    let mut qbh = 0u32;
+                    for &v in block.iter() {
+                        qbh |= 1 << bin_of[(v - lo) as usize];
                     }
-                }
-                let mut r = [u16::MAX, 0u16];
-                for c in 0..8 {
-                    let ch = mm[LEVEL_OFFSET[0] + c];
-                    r = [r[0].min(ch[0]), r[1].max(ch[1])];
-                }
-                mm[0] = r;
-                (mm, qbh)
-            })
+                    let mut mm = vec![[u16::MAX, 0u16]; NODES_PER_BRICK];
+                    for n in 0..LEVEL_NODES[2] {
+                        let o = node_origin(2, n);
+                        let (mut nlo, mut nhi) = (u16::MAX, 0u16);
+                        for z in 0..=L2_EDGE {
+                            for y in 0..=L2_EDGE {
+                                let r = ((o[2] + z) * E + o[1] + y) * E + o[0];
+                                for &v in &block[r..r + L2_EDGE + 1] {
+                                    nlo = nlo.min(v);
+                                    nhi = nhi.max(v);
+                                }
+                            }
+                        }
+                        mm[LEVEL_OFFSET[2] + n] = [nlo, nhi];
+                    }
+                    // Parents are the union of their children (which already carry the margin).
+                    for level in (0..2).rev() {
+                        for n in 0..LEVEL_NODES[level] {
+                            let mut r = [u16::MAX, 0u16];
+                            for c in 0..8 {
+                                let ch = mm[LEVEL_OFFSET[level + 1] + n * 8 + c];
+                                r = [r[0].min(ch[0]), r[1].max(ch[1])];
+                            }
+                            mm[LEVEL_OFFSET[level] + n] = r;
+                        }
+                    }
+                    let mut r = [u16::MAX, 0u16];
+                    for c in 0..8 {
+                        let ch = mm[LEVEL_OFFSET[0] + c];
+                        r = [r[0].min(ch[0]), r[1].max(ch[1])];
+                    }
+                    mm[0] = r;
+                    (mm, qbh)
+                },
+            )
             .collect();
         let mut minmax = Vec::with_capacity(per_brick.len() * NODES_PER_BRICK);
         let mut qbh = Vec::with_capacity(per_brick.len());

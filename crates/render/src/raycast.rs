@@ -61,6 +61,9 @@ struct Ray {
     px: u32,
     py: u32,
     done: bool,
+    /// Gradients at the corners of `last_cell` (exact values, so valid across bricks).
+    g8: [[f32; 3]; 8],
+    last_cell: [i32; 3],
 }
 
 /// Per-thread scratch, reused across tiles.
@@ -146,6 +149,8 @@ fn render_tile(
                 px: px as u32,
                 py: py as u32,
                 done: true,
+                g8: [[0.0; 3]; 8],
+                last_cell: [i32::MIN; 3],
             };
             if let Some(r) = k.setup(frame.ray_origin(px as usize, py as usize), j) {
                 ray.setup = r;
@@ -191,12 +196,14 @@ fn render_tile(
         let base = bc.map(|v| (v * BRICK) as i32);
         s.cache.begin_brick(base);
         s.counters.bricks_visited += 1;
+        // Every live ray of the tile that may cross this brick, advanced until it leaves it.
         for li in 0..s.live.len() {
             let ray = &mut s.rays[s.live[li] as usize];
             if !brect.contains(ray.px as i32, ray.py as i32) {
                 continue;
             }
-            march(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters);
+            s.counters.march_calls += 1;
+            while step(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters) {}
         }
         let rays = &s.rays;
         s.live.retain(|&i| !rays[i as usize].done);
@@ -227,7 +234,10 @@ fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
         };
         t_exit = t_exit.min((bound - r.o[i]) / k.dir[i]);
     }
-    ((t_exit - r.t0) / k.step - r.j).ceil() as i64 - 1
+    // ceil without a libm call: truncate, then round up what was cut off.
+    let x = (t_exit - r.t0) / k.step - r.j;
+    let i = x as i64;
+    i + ((i as f32) < x) as i64 - 1
 }
 
 /// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
@@ -250,10 +260,11 @@ fn transparent_node(class: &Classification, b: usize, l: [usize; 3]) -> Option<u
     Some(2)
 }
 
-/// Advances `ray` through brick `b` until it leaves it, terminates, or ends.
+/// Advances `ray` by one iteration in brick `b`: a sample taken or skipped, or a jump over a transparent
+/// region. Returns false when the ray has left the brick, terminated or ended.
 #[allow(clippy::too_many_arguments)]
-#[inline]
-fn march(
+#[inline(always)]
+fn step(
     k: &Kernel,
     plan: &FramePlan,
     opts: &RenderOptions,
@@ -262,20 +273,17 @@ fn march(
     base: [i32; 3],
     cache: &mut BrickGradientCache,
     c: &mut Counters,
-) {
+) -> bool {
     let skip_bricks = opts.skip != Skip::None;
     let skip_octree = matches!(opts.skip, Skip::Octree | Skip::All);
     let use_cic = opts.skip == Skip::All;
     debug_assert_eq!(cache.base, base);
-    c.march_calls += 1;
     let r = ray.setup;
-    let mut g8 = [[0.0f32; 3]; 8];
-    let mut last_cell = [i32::MIN; 3];
-    loop {
+    {
         c.iterations += 1;
         if ray.k >= r.k_end {
             ray.done = true;
-            return;
+            return false;
         }
         let (cell, f) = k.locate(k.position(&r, ray.k));
         let cb = brick_of(cell, plan.brick_counts);
@@ -287,9 +295,9 @@ fn march(
                     .min(r.k_end as i64) as u32;
                 c.skipped_brick += (next - ray.k) as u64;
                 ray.k = next;
-                continue;
+                return true;
             }
-            return;
+            return false;
         }
         let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
         debug_assert!(local.iter().all(|&l| (0..BRICK as i32).contains(&l)));
@@ -301,7 +309,7 @@ fn march(
                     .min(r.k_end as i64) as u32;
                 c.skipped_octree += (next - ray.k) as u64;
                 ray.k = next;
-                continue;
+                return true;
             }
         }
         let cell_index =
@@ -313,7 +321,7 @@ fn march(
                 .min(r.k_end as i64) as u32;
             c.skipped_cic += (next - ray.k) as u64;
             ray.k = next;
-            continue;
+            return true;
         }
         let v = k.corners(cell);
         if use_cic {
@@ -330,7 +338,7 @@ fn march(
                     .min(r.k_end as i64) as u32;
                 c.skipped_cic += (next - ray.k) as u64;
                 ray.k = next;
-                continue;
+                return true;
             }
         }
         c.samples_taken += 1;
@@ -340,26 +348,26 @@ fn march(
                 Some(sp) => {
                     match opts.gradient_cache {
                         GradientCache::None => {
-                            for (i, g) in g8.iter_mut().enumerate() {
+                            for (i, g) in ray.g8.iter_mut().enumerate() {
                                 *g = k.gradient(cell, i);
                             }
                             c.gradients_computed += 8;
                         }
                         GradientCache::Cell => {
-                            if cell != last_cell {
-                                for (i, g) in g8.iter_mut().enumerate() {
+                            if cell != ray.last_cell {
+                                for (i, g) in ray.g8.iter_mut().enumerate() {
                                     *g = k.gradient(cell, i);
                                 }
                                 c.gradients_computed += 8;
-                                last_cell = cell;
+                                ray.last_cell = cell;
                             } else {
                                 c.gradients_cached += 8;
                             }
                         }
-                        GradientCache::Brick if cell == last_cell => c.gradients_cached += 8,
+                        GradientCache::Brick if cell == ray.last_cell => c.gradients_cached += 8,
                         GradientCache::Brick => {
-                            last_cell = cell;
-                            for (i, g) in g8.iter_mut().enumerate() {
+                            ray.last_cell = cell;
+                            for (i, g) in ray.g8.iter_mut().enumerate() {
                                 let l = [
                                     local[0] as usize + (i & 1),
                                     local[1] as usize + ((i >> 1) & 1),
@@ -377,15 +385,16 @@ fn march(
                             }
                         }
                     }
-                    k.shade(sp, rgb, &g8, f)
+                    k.shade(sp, rgb, &ray.g8, f)
                 }
                 None => rgb,
             };
             if k.composite(&mut ray.acc, rgb, a) {
                 ray.done = true;
-                return;
+                return false;
             }
         }
         ray.k += 1;
+        true
     }
 }
