@@ -55,6 +55,8 @@ struct Out {
     volume: VolumeOut,
     accel: AccelOut,
     load_s: f64,
+    read_s: Option<f64>,
+    load_over_read: Option<f64>,
     preprocess_s: f64,
     classify_s: f64,
     classify_visible_bricks: usize,
@@ -132,6 +134,14 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             eprintln!("{s}");
         }
     };
+    // Loading against simply reading the same bytes, both with a warm page cache (each done twice, best kept).
+    let mut read_s = crate::input::raw_read_seconds(&a.input.input);
+    if read_s.is_some() {
+        read_s = read_s
+            .zip(crate::input::raw_read_seconds(&a.input.input))
+            .map(|(x, y)| x.min(y));
+        drop(a.input.load()?);
+    }
     let t = Instant::now();
     let (vol, _) = a.input.load()?;
     let load_s = t.elapsed().as_secs_f64();
@@ -305,6 +315,8 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             parts: bytes,
         },
         load_s,
+        read_s,
+        load_over_read: read_s.map(|r| load_s / r),
         preprocess_s,
         classify_s,
         classify_visible_bricks: visible,

@@ -125,6 +125,47 @@ impl InputArgs {
     }
 }
 
+/// Peak resident memory of this process so far (Linux `VmHWM`), bytes.
+pub(crate) fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Seconds to read every file under `input` (a file or a folder, recursively) into memory, in parallel: the
+/// floor a loader of the same bytes is compared with. `None` for inputs that are not files (`demo`).
+pub(crate) fn raw_read_seconds(input: &str) -> Option<f64> {
+    use rayon::prelude::*;
+    let p = std::path::Path::new(input);
+    let mut files = Vec::new();
+    fn walk(d: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+        if let Ok(rd) = std::fs::read_dir(d) {
+            for e in rd.flatten() {
+                match e.file_type() {
+                    Ok(t) if t.is_dir() => walk(&e.path(), out),
+                    Ok(t) if t.is_file() => out.push(e.path()),
+                    _ => {}
+                }
+            }
+        }
+    }
+    if p.is_dir() {
+        walk(p, &mut files);
+    } else if p.is_file() {
+        files.push(p.to_path_buf());
+    } else {
+        return None;
+    }
+    let t = std::time::Instant::now();
+    let bytes: usize = files
+        .par_iter()
+        .map(|f| std::fs::read(f).map(|v| v.len()).unwrap_or(0))
+        .sum();
+    std::hint::black_box(bytes);
+    Some(t.elapsed().as_secs_f64())
+}
+
 #[derive(Serialize)]
 pub(crate) struct InfoOut {
     pub input: String,
@@ -146,6 +187,8 @@ pub(crate) struct InfoOut {
     pub skipped: Vec<(String, String)>,
     pub notes: Vec<String>,
     pub load_s: f64,
+    /// Peak resident memory of the process right after loading, bytes.
+    pub load_peak_rss_bytes: Option<u64>,
     pub preprocess_s: f64,
     pub bricks: [usize; 3],
     pub brick_count: usize,
@@ -189,6 +232,7 @@ pub(crate) fn describe(
             .collect(),
         notes: r.notes.clone(),
         load_s,
+        load_peak_rss_bytes: None,
         preprocess_s,
         bricks: vol.bricks().brick_counts(),
         brick_count: vol.bricks().brick_count(),
@@ -265,6 +309,13 @@ pub(crate) fn print_info(o: &InfoOut) {
         println!("note            {n}");
     }
     println!("load time       {:.3} s", o.load_s);
+    if let Some(p) = o.load_peak_rss_bytes {
+        println!(
+            "load memory     peak resident {} bytes = {:.2}x the bricked volume",
+            p,
+            p as f64 / o.storage_bytes as f64
+        );
+    }
     println!(
         "bricks          {} x {} x {} = {} bricks of 32^3",
         o.bricks[0], o.bricks[1], o.bricks[2], o.brick_count

@@ -255,6 +255,7 @@ fn info(a: InfoArgs) -> Result<()> {
     let t = std::time::Instant::now();
     let (vol, report) = a.input.load()?;
     let load_s = t.elapsed().as_secs_f64();
+    let peak = input::peak_rss_bytes();
     let t = std::time::Instant::now();
     let mut r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
@@ -268,7 +269,9 @@ fn info(a: InfoArgs) -> Result<()> {
     };
     r.prepare(&all, 1.0, ClassifyMode::Post);
     let accel = r.accel_bytes();
-    let out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
+    let mut out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
+    out.input = a.input.input.clone();
+    out.load_peak_rss_bytes = peak;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {

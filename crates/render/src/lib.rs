@@ -282,6 +282,16 @@ impl<'v> Renderer<'v> {
         }
     }
 
+    /// The cell invisibility cache.
+    pub fn cic(&self) -> &Cic {
+        &self.cic
+    }
+
+    /// The lookup table of the last [`Renderer::prepare`], if any.
+    pub fn lut(&self) -> Option<&Lut> {
+        self.state.as_ref().map(|s| &s.lut)
+    }
+
     /// Number of CIC cells currently marked invisible.
     pub fn cic_marked(&self) -> u64 {
         self.cic.marked()

@@ -398,3 +398,52 @@ fn step(
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradient::{gradient_at, GradientFilter};
+    use brickcast_volume::Addressing;
+
+    #[test]
+    fn brick_cache_returns_the_direct_gradients() {
+        let v = brickcast_testing::volume_from_fn([70, 40, 36], |x, y, z| {
+            (x * 13.0 + y * y * 0.7 + (z * 0.3).sin() * 300.0) % 4000.0
+        });
+        let addr = Addressing::new(v.bricks());
+        let data = v.bricks().data();
+        let mut cache = BrickGradientCache::new();
+        for filter in [
+            GradientFilter::Central,
+            GradientFilter::Sobel,
+            GradientFilter::Neumann,
+        ] {
+            for b in [[0usize, 0, 0], [1, 1, 1], [2, 0, 1]] {
+                let base = b.map(|c| (c * BRICK) as i32);
+                cache.begin_brick(base);
+                // Fill in a scattered order, twice: the second pass must hit the cache and agree.
+                for pass in 0..2 {
+                    for i in (0..CACHE_EDGE * CACHE_EDGE * CACHE_EDGE).step_by(7) {
+                        let l = [
+                            i % CACHE_EDGE,
+                            (i / CACHE_EDGE) % CACHE_EDGE,
+                            i / (CACHE_EDGE * CACHE_EDGE),
+                        ];
+                        let p = [0, 1, 2].map(|a| base[a] + l[a] as i32);
+                        let direct = gradient_at(data, &addr, filter, p[0], p[1], p[2]);
+                        if cache.stamp[i] != cache.generation {
+                            assert_eq!(pass, 0, "entry lost between passes");
+                            cache.grads[i] = direct;
+                            cache.stamp[i] = cache.generation;
+                        }
+                        assert_eq!(cache.grads[i].map(f32::to_bits), direct.map(f32::to_bits));
+                    }
+                }
+            }
+        }
+        // A new brick invalidates everything without clearing.
+        let g = cache.generation;
+        cache.begin_brick([0; 3]);
+        assert!(cache.stamp.iter().all(|&s| s != cache.generation) && cache.generation == g + 1);
+    }
+}
