@@ -357,18 +357,22 @@ fn print_tables(o: &Out) {
         o.input, o.size[0], o.size[1], o.step, o.tf
     );
     println!();
-    println!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | pre-processing s | classification ms |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | read s | load/read | pre-processing s | classification ms |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let opt = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "–".into());
+    let d = o.volume.dims;
     println!(
-        "| {}x{}x{} | {} | {} | {:.2} / {:.2} | {:.3} | {:.3} | {:.1} |",
-        o.volume.dims[0],
-        o.volume.dims[1],
-        o.volume.dims[2],
+        "| {}x{}x{} | {} | {} | {:.2} / {:.2} | {:.3} | {} | {} | {:.3} | {:.1} |",
+        d[0],
+        d[1],
+        d[2],
         o.volume.bytes,
         o.accel.bytes,
         o.accel.percent,
         o.accel.percent_of_voxels,
         o.load_s,
+        opt(o.read_s),
+        opt(o.load_over_read),
         o.preprocess_s,
         o.classify_s * 1e3
     );

@@ -49,6 +49,8 @@ struct SliceHeader {
     iop: [f64; 6],
     pixel_spacing: [f64; 2],
     big_endian: bool,
+    /// Offset and length of the native PixelData value in the file (from the pre-scan).
+    pixel: Option<(u64, u32)>,
 }
 
 fn trim(s: &str) -> String {
@@ -80,8 +82,11 @@ fn tag_name(tag: dicom_core::Tag) -> String {
     format!("({:04X},{:04X})", tag.group(), tag.element())
 }
 
-fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, String> {
-    crate::dicom_guard::check(path)?;
+fn open(
+    path: &Path,
+    header_only: bool,
+) -> Result<(DefaultDicomObject, Option<(u64, u32)>), String> {
+    let pixel = crate::dicom_guard::check(path)?;
     let opts = OpenFileOptions::new();
     let opts = if header_only {
         opts.read_until(tags::PIXEL_DATA)
@@ -91,7 +96,7 @@ fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, String> {
     // A malformed file must never take the process down: a parser panic becomes "not readable".
     let r = std::panic::catch_unwind(|| opts.open_file(path));
     match r {
-        Ok(Ok(o)) => Ok(o),
+        Ok(Ok(o)) => Ok((o, pixel)),
         Ok(Err(e)) => Err(format!("not a readable DICOM file: {e}")),
         Err(_) => Err("not a readable DICOM file: the parser failed".into()),
     }
@@ -99,7 +104,7 @@ fn open(path: &Path, header_only: bool) -> Result<DefaultDicomObject, String> {
 
 /// Pass 1 on one file: either a slice header or the reason to skip it.
 fn read_header(path: &Path) -> Result<SliceHeader, String> {
-    let obj = open(path, true)?;
+    let (obj, pixel) = open(path, true)?;
     let sop = trim(&obj.meta().media_storage_sop_class_uid);
     if let Some((_, why)) = NOT_IMAGE_SOP.iter().find(|(uid, _)| *uid == sop) {
         return Err(format!("{why}, not a slice"));
@@ -175,6 +180,7 @@ fn read_header(path: &Path) -> Result<SliceHeader, String> {
         iop: [iop[0], iop[1], iop[2], iop[3], iop[4], iop[5]],
         pixel_spacing: [ps[0], ps[1]],
         big_endian,
+        pixel,
     })
 }
 
@@ -211,16 +217,34 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Converts one slice's pixel data to stored values.
+/// Converts one slice's pixel data to stored values. The value is read straight from its offset found by the
+/// pre-scan; only files without one (deflated data sets) go through a full parse.
 fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), FormatError> {
-    let obj = open(&h.path, false).map_err(|r| FormatError::field(&h.path, "file", r))?;
     let field = tag_name(tags::PIXEL_DATA);
-    let el = obj
-        .element(tags::PIXEL_DATA)
-        .map_err(|_| FormatError::field(&h.path, &field, "missing"))?;
-    let bytes = el
-        .to_bytes()
-        .map_err(|e| FormatError::field(&h.path, &field, format!("not native pixel data: {e}")))?;
+    let bytes: Vec<u8> = match h.pixel {
+        Some((at, len)) => {
+            use std::io::{Read, Seek, SeekFrom};
+            let mut f = std::fs::File::open(&h.path).map_err(|e| FormatError::io(&h.path, e))?;
+            f.seek(SeekFrom::Start(at))
+                .map_err(|e| FormatError::io(&h.path, e))?;
+            let mut v = Vec::with_capacity(len as usize);
+            f.take(len as u64)
+                .read_to_end(&mut v)
+                .map_err(|e| FormatError::io(&h.path, e))?;
+            v
+        }
+        None => {
+            let (obj, _) =
+                open(&h.path, false).map_err(|r| FormatError::field(&h.path, "file", r))?;
+            let el = obj
+                .element(tags::PIXEL_DATA)
+                .map_err(|_| FormatError::field(&h.path, &field, "missing"))?;
+            let b = el.to_bytes().map_err(|e| {
+                FormatError::field(&h.path, &field, format!("not native pixel data: {e}"))
+            })?;
+            b.into_owned()
+        }
+    };
     let n = h.rows * h.cols;
     let bpp = (h.bits_allocated / 8) as usize;
     if bytes.len() < n * bpp {
@@ -232,24 +256,41 @@ fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), Fo
         });
     }
     let bs = h.bits_stored as u32;
-    let mask: u32 = if bs >= 16 { 0xffff } else { (1u32 << bs) - 1 };
-    for (i, o) in out.iter_mut().enumerate().take(n) {
-        let raw: u32 = if bpp == 1 {
-            bytes[i] as u32
-        } else {
-            let a = [bytes[2 * i], bytes[2 * i + 1]];
-            (if h.big_endian {
-                u16::from_be_bytes(a)
+    debug_assert!((1..=16).contains(&bs));
+    let s16 = 16 - bs;
+    let mask = (0xffffu32 >> s16) as u16;
+    let shift = offset as i32;
+    // Unsigned: keep the stored bits. Signed: sign-extend from BitsStored, then shift by 2^(BitsStored−1),
+    // which lands exactly in [0, 2^BitsStored).
+    let unsigned = |raw: u16| raw & mask;
+    let signed = |raw: u16| ((((raw << s16) as i16) >> s16) as i32 + shift) as u16;
+    let out = &mut out[..n];
+    let words = |big: bool| {
+        bytes[..2 * n].chunks_exact(2).map(move |c| {
+            if big {
+                u16::from_be_bytes([c[0], c[1]])
             } else {
-                u16::from_le_bytes(a)
-            }) as u32
-        } & mask;
-        let v: i64 = if h.signed && bs > 0 && raw & (1 << (bs - 1)) != 0 {
-            raw as i64 - (1i64 << bs)
-        } else {
-            raw as i64
-        };
-        *o = (v + offset).clamp(0, 65535) as u16;
+                u16::from_le_bytes([c[0], c[1]])
+            }
+        })
+    };
+    match (bpp, h.signed) {
+        (1, false) => out
+            .iter_mut()
+            .zip(&bytes[..n])
+            .for_each(|(o, &b)| *o = unsigned(b as u16)),
+        (1, true) => out
+            .iter_mut()
+            .zip(&bytes[..n])
+            .for_each(|(o, &b)| *o = signed(b as u16)),
+        (_, false) => out
+            .iter_mut()
+            .zip(words(h.big_endian))
+            .for_each(|(o, w)| *o = unsigned(w)),
+        (_, true) => out
+            .iter_mut()
+            .zip(words(h.big_endian))
+            .for_each(|(o, w)| *o = signed(w)),
     }
     Ok(())
 }

@@ -20,6 +20,8 @@ struct Scan<'a> {
     big: bool,
     explicit: bool,
     ts: String,
+    /// Byte offset and length of the top-level native PixelData value, when found.
+    pixel: Option<(u64, u32)>,
 }
 
 enum Stop {
@@ -177,6 +179,7 @@ impl Scan<'_> {
             }
             self.fits(start, len, &format!("element ({group:04X},{elem:04X})"))?;
             if pixel {
+                self.pixel = Some((start as u64, len));
                 return Ok(Err(Stop::Done));
             }
             if &vr == b"SQ" {
@@ -204,8 +207,9 @@ impl Scan<'_> {
     }
 }
 
-/// Checks that `path` looks like a DICOM file whose declared lengths all fit in it.
-pub(crate) fn check(path: &Path) -> Result<(), String> {
+/// Checks that `path` looks like a DICOM file whose declared lengths all fit in it; returns the byte offset
+/// and length of its native (defined-length) PixelData value when there is one.
+pub(crate) fn check(path: &Path) -> Result<Option<(u64, u32)>, String> {
     let mut f = std::fs::File::open(path).map_err(|e| format!("cannot open: {e}"))?;
     let file_len = f.metadata().map_err(|e| format!("cannot stat: {e}"))?.len();
     let mut head = Vec::with_capacity(HEAD_BYTES.min(file_len as usize));
@@ -216,23 +220,23 @@ pub(crate) fn check(path: &Path) -> Result<(), String> {
     if head.len() < 132 || &head[128..132] != b"DICM" {
         return Err("not a DICOM file (no DICM preamble)".into());
     }
-    let run = |d: &[u8]| {
+    let run = |d: &[u8]| -> Result<(Result<usize, Stop>, Option<(u64, u32)>), String> {
         let mut s = Scan {
             d,
             file_len,
             big: false,
             explicit: true,
             ts: String::new(),
+            pixel: None,
         };
-        s.walk(132, None, 0, true)
+        let r = s.walk(132, None, 0, true)?;
+        Ok((r, s.pixel))
     };
     match run(&head)? {
-        Ok(_) | Err(Stop::Done) => Ok(()),
-        Err(Stop::NeedMore) => {
+        (Err(Stop::NeedMore), _) => {
             let all = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-            match run(&all)? {
-                Ok(_) | Err(_) => Ok(()),
-            }
+            Ok(run(&all)?.1)
         }
+        (_, pixel) => Ok(pixel),
     }
 }

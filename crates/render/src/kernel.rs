@@ -50,6 +50,12 @@ pub(crate) struct Kernel<'a> {
     pub ert: f32,
     /// Unit ray direction, voxel space.
     pub dir: [f32; 3],
+    /// `1 / dir` per axis (skips only: never used for a sample position).
+    pub inv_dir: [f32; 3],
+    /// 1 where `dir` is positive, else 0: which face of a box the ray leaves by.
+    pub far: [f32; 3],
+    /// `1 / step`.
+    pub inv_step: f32,
 }
 
 /// A ray: its origin, the lattice `t_k = t0 + (k + j)·step`, and how many samples lie in the volume.

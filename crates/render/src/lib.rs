@@ -342,6 +342,9 @@ impl<'v> Renderer<'v> {
             step: state.lut.step,
             ert: opts.ert,
             dir: frame.dir.map(|v| v as f32),
+            inv_dir: frame.dir.map(|v| (1.0 / v) as f32),
+            far: frame.dir.map(|v| if v > 0.0 { 1.0 } else { 0.0 }),
+            inv_step: 1.0 / state.lut.step,
         };
         let mut counters = Counters::default();
         let pixels = if opts.reference {

@@ -222,20 +222,18 @@ fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
 /// inside the box (a margin far larger than the rounding of positions).
 fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
     let mut t_exit = f32::INFINITY;
+    let edge = (1u32 << shift) as f32;
     for i in 0..3 {
         if k.dir[i] == 0.0 {
             continue;
         }
         let lo = ((c[i] >> shift) << shift) as f32;
-        let bound = if k.dir[i] > 0.0 {
-            lo + (1u32 << shift) as f32
-        } else {
-            lo
-        };
-        t_exit = t_exit.min((bound - r.o[i]) / k.dir[i]);
+        // The far face of the box along the ray: +edge when travelling up the axis.
+        let bound = lo + edge * k.far[i];
+        t_exit = t_exit.min((bound - r.o[i]) * k.inv_dir[i]);
     }
     // ceil without a libm call: truncate, then round up what was cut off.
-    let x = (t_exit - r.t0) / k.step - r.j;
+    let x = (t_exit - r.t0) * k.inv_step - r.j;
     let i = x as i64;
     i + ((i as f32) < x) as i64 - 1
 }
