@@ -50,7 +50,7 @@ struct SliceHeader {
     pixel_spacing: [f64; 2],
     big_endian: bool,
     /// Offset and length of the native PixelData value in the file (from the pre-scan).
-    pixel: Option<(u64, u32)>,
+    pixel: crate::dicom_guard::PixelSpan,
 }
 
 fn trim(s: &str) -> String {

@@ -21,8 +21,11 @@ struct Scan<'a> {
     explicit: bool,
     ts: String,
     /// Byte offset and length of the top-level native PixelData value, when found.
-    pixel: Option<(u64, u32)>,
+    pixel: PixelSpan,
 }
+
+/// Offset and length of a native PixelData value, bytes.
+pub(crate) type PixelSpan = Option<(u64, u32)>;
 
 enum Stop {
     /// Reached the pixel data (or the end of what needs checking).
@@ -209,7 +212,7 @@ impl Scan<'_> {
 
 /// Checks that `path` looks like a DICOM file whose declared lengths all fit in it; returns the byte offset
 /// and length of its native (defined-length) PixelData value when there is one.
-pub(crate) fn check(path: &Path) -> Result<Option<(u64, u32)>, String> {
+pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
     let mut f = std::fs::File::open(path).map_err(|e| format!("cannot open: {e}"))?;
     let file_len = f.metadata().map_err(|e| format!("cannot stat: {e}"))?.len();
     let mut head = Vec::with_capacity(HEAD_BYTES.min(file_len as usize));
@@ -220,7 +223,7 @@ pub(crate) fn check(path: &Path) -> Result<Option<(u64, u32)>, String> {
     if head.len() < 132 || &head[128..132] != b"DICM" {
         return Err("not a DICOM file (no DICM preamble)".into());
     }
-    let run = |d: &[u8]| -> Result<(Result<usize, Stop>, Option<(u64, u32)>), String> {
+    let run = |d: &[u8]| -> Result<(Result<usize, Stop>, PixelSpan), String> {
         let mut s = Scan {
             d,
             file_len,
