@@ -95,6 +95,8 @@ struct SkipAll {
     samples_taken: u64,
     cold_s: f64,
     cold_cic_reset_bricks: usize,
+    /// The view of the cold frame rendered again: the CIC warm for exactly this view.
+    same_view_s: f64,
 }
 #[derive(Serialize)]
 struct ThreadsOut {
@@ -217,8 +219,10 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     );
     let speedup_all_vs_none = none.median_s / all.median_s;
 
-    // Counters of one warm frame with everything on.
+    // Counters of one warm frame with everything on: the view of frame 0 again, so the CIC holds what that
+    // view marked (the paper's progressive fill during an examination).
     let counters = r.render(&cam(0), &base).counters;
+    let same_view_s = counters.render_s + counters.prerender_s;
 
     // Threads: one against all cores, alternately.
     let count = rayon::current_num_threads();
@@ -332,6 +336,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
                 samples_taken: all.samples_taken,
                 cold_s,
                 cold_cic_reset_bricks: rep.cic_reset,
+                same_view_s,
             },
         },
         gradient_cache: rows,
@@ -379,12 +384,15 @@ fn print_tables(o: &Out) {
     println!();
     println!("Figure 10 (median frame seconds, min–max):");
     println!();
-    println!("| none | bricks (TBR) | octree (TBR+OPR) | all (TBR+OPR+CIC) warm | all, CIC cold | all vs none |");
-    println!("|---|---|---|---|---|---|");
+    println!("Frames at 5 azimuths, variants alternating; `all` warm = the CIC as the rotation left it; cold = first frame");
+    println!("after a TF change; same view = the cold frame's view rendered again.");
+    println!();
+    println!("| none | bricks (TBR) | octree (TBR+OPR) | all (TBR+OPR+CIC) | all, CIC cold | all, same view again | all vs none |");
+    println!("|---|---|---|---|---|---|---|");
     let s = &o.skip;
     let f = |r: &SkipResult| format!("{:.3} ({:.3}–{:.3})", r.median_s, r.min_s, r.max_s);
     println!(
-        "| {} | {} | {} | {:.3} ({:.3}–{:.3}) | {:.3} | {:.2}x |",
+        "| {} | {} | {} | {:.3} ({:.3}–{:.3}) | {:.3} | {:.3} | {:.2}x |",
         f(&s.none),
         f(&s.bricks),
         f(&s.octree),
@@ -392,6 +400,7 @@ fn print_tables(o: &Out) {
         s.all.min_s,
         s.all.max_s,
         s.all.cold_s,
+        s.all.same_view_s,
         s.speedup_all_vs_none
     );
     println!();
