@@ -26,6 +26,18 @@ pub(crate) struct BenchArgs {
     /// Frames per measurement (each at a different azimuth); default 5 (3 with --quick).
     #[arg(long)]
     frames: Option<usize>,
+    /// Also measure loading and reading from a cold page cache (drops the caches first: needs root).
+    #[arg(long)]
+    cold_cache: bool,
+}
+
+/// Drops the page cache (Linux, root) so the next read comes from disk.
+fn drop_caches() -> Result<()> {
+    std::process::Command::new("sync").status()?;
+    std::fs::write("/proc/sys/vm/drop_caches", "3").map_err(|e| {
+        anyhow::anyhow!("--cold-cache: cannot drop the page cache ({e}); run as root")
+    })?;
+    Ok(())
 }
 
 #[derive(Serialize, Default)]
@@ -57,6 +69,9 @@ struct Out {
     load_s: f64,
     read_s: Option<f64>,
     load_over_read: Option<f64>,
+    cold_load_s: Option<f64>,
+    cold_read_s: Option<f64>,
+    cold_load_over_read: Option<f64>,
     preprocess_s: f64,
     classify_s: f64,
     classify_visible_bricks: usize,
@@ -143,6 +158,15 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             .zip(crate::input::raw_read_seconds(&a.input.input))
             .map(|(x, y)| x.min(y));
         drop(a.input.load()?);
+    }
+    let (mut cold_read_s, mut cold_load_s) = (None, None);
+    if a.cold_cache && read_s.is_some() {
+        drop_caches()?;
+        cold_read_s = crate::input::raw_read_seconds(&a.input.input);
+        drop_caches()?;
+        let t = Instant::now();
+        drop(a.input.load()?);
+        cold_load_s = Some(t.elapsed().as_secs_f64());
     }
     let t = Instant::now();
     let (vol, _) = a.input.load()?;
@@ -321,6 +345,9 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
         load_s,
         read_s,
         load_over_read: read_s.map(|r| load_s / r),
+        cold_load_s,
+        cold_read_s,
+        cold_load_over_read: cold_load_s.zip(cold_read_s).map(|(l, r)| l / r),
         preprocess_s,
         classify_s,
         classify_visible_bricks: visible,
@@ -381,6 +408,13 @@ fn print_tables(o: &Out) {
         o.preprocess_s,
         o.classify_s * 1e3
     );
+    if let (Some(l), Some(r)) = (o.cold_load_s, o.cold_read_s) {
+        println!();
+        println!(
+            "Cold page cache: load {l:.3} s, read {r:.3} s, load/read {:.2}",
+            l / r
+        );
+    }
     println!();
     println!("Figure 10 (median frame seconds, min–max):");
     println!();

@@ -97,6 +97,24 @@ pub struct LoadReport {
     pub notes: Vec<String>,
 }
 
+impl LoadReport {
+    /// The report of a single-volume file format.
+    pub(crate) fn file(
+        format: &str,
+        sample: SampleType,
+        rescale: [f64; 2],
+        files_read: usize,
+    ) -> Self {
+        Self {
+            format: format.into(),
+            dtype: sample.name().into(),
+            rescale,
+            files_read,
+            ..Default::default()
+        }
+    }
+}
+
 /// Progress callback: `(done, total)` units of work.
 pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 

@@ -186,12 +186,6 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     )?;
     Ok((
         vol,
-        LoadReport {
-            format: "metaimage".into(),
-            dtype: sample.name().into(),
-            rescale: [1.0, 0.0],
-            files_read,
-            ..Default::default()
-        },
+        LoadReport::file("metaimage", sample, [1.0, 0.0], files_read),
     ))
 }

@@ -338,13 +338,7 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         lps,
         opts,
     )?;
-    let report = LoadReport {
-        format: "nifti".into(),
-        dtype: h.sample.name().into(),
-        rescale: [slope, inter],
-        files_read: 1,
-        ..Default::default()
-    };
+    let report = LoadReport::file("nifti", h.sample, [slope, inter], 1);
     Ok((vol, report))
 }
 

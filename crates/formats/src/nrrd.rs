@@ -232,13 +232,7 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     )?;
     Ok((
         vol,
-        LoadReport {
-            format: "nrrd".into(),
-            dtype: sample.name().into(),
-            rescale: [1.0, 0.0],
-            files_read,
-            ..Default::default()
-        },
+        LoadReport::file("nrrd", sample, [1.0, 0.0], files_read),
     ))
 }
 

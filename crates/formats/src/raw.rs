@@ -37,14 +37,5 @@ pub(crate) fn load(
         wfv,
         opts,
     )?;
-    Ok((
-        vol,
-        LoadReport {
-            format: "raw".into(),
-            dtype: spec.sample.name().into(),
-            rescale: [1.0, 0.0],
-            files_read: 1,
-            ..Default::default()
-        },
-    ))
+    Ok((vol, LoadReport::file("raw", spec.sample, [1.0, 0.0], 1)))
 }

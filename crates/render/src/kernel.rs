@@ -155,11 +155,7 @@ impl Kernel<'_> {
         let lut = self.lut;
         match lut.mode {
             ClassifyMode::Post => {
-                let (mut mn, mut mx) = (v[0], v[0]);
-                for &c in &v[1..] {
-                    mn = mn.min(c);
-                    mx = mx.max(c);
-                }
+                let (mn, mx) = corner_range(v);
                 let vf = v.map(|c| c as f32);
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
                 let s = trilerp(&vf, f).clamp(mn as f32, mx as f32);
@@ -255,6 +251,17 @@ impl Kernel<'_> {
         acc[3] += w;
         acc[3] >= self.ert
     }
+}
+
+/// Smallest and largest of a cell's corner values.
+#[inline(always)]
+pub(crate) fn corner_range(v: &[u16; 8]) -> (u16, u16) {
+    let (mut mn, mut mx) = (v[0], v[0]);
+    for &c in &v[1..] {
+        mn = mn.min(c);
+        mx = mx.max(c);
+    }
+    (mn, mx)
 }
 
 /// `floor` for positions (|x| < 2³¹), inlined without a libm call.

@@ -2,7 +2,7 @@
 //! rays advanced through a brick before the next (image-order rays, object-order processing).
 
 use crate::camera::RayFrame;
-use crate::kernel::{jitter, Kernel, RaySetup};
+use crate::kernel::{corner_range, jitter, Kernel, RaySetup};
 use crate::{Counters, GradientCache, RenderOptions, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::{Cic, Classification, NodeState};
@@ -238,6 +238,19 @@ fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
     i + ((i as f32) < x) as i64 - 1
 }
 
+/// Moves the ray to the last sample before it leaves the aligned box of `2^shift` cells holding `cell` (at
+/// least one sample on); returns the number of samples skipped.
+#[inline(always)]
+fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> u64 {
+    let r = &ray.setup;
+    let next = exit_k(k, r, cell, shift)
+        .max(ray.k as i64 + 1)
+        .min(r.k_end as i64) as u32;
+    let skipped = (next - ray.k) as u64;
+    ray.k = next;
+    skipped
+}
+
 /// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
 /// or `None` when its level-2 node may be visible. The level-2 bit decides (the classification clears the bits
 /// under transparent ancestors); the ancestors only size the jump.
@@ -288,11 +301,7 @@ fn step(
         if cb != b {
             if skip_bricks && !plan.class.brick_visible(cb) {
                 // The ray is in a transparent brick: jump to where it leaves it.
-                let next = exit_k(k, &r, cell, BRICK_SHIFT as u32)
-                    .max(ray.k as i64 + 1)
-                    .min(r.k_end as i64) as u32;
-                c.skipped_brick += (next - ray.k) as u64;
-                ray.k = next;
+                c.skipped_brick += jump(k, ray, cell, BRICK_SHIFT as u32);
                 return true;
             }
             return false;
@@ -302,11 +311,7 @@ fn step(
         if skip_octree {
             if let Some(shift) = transparent_node(plan.class, b, local.map(|v| v as usize)) {
                 // Jump out of the largest transparent node holding the sample.
-                let next = exit_k(k, &r, cell, shift)
-                    .max(ray.k as i64 + 1)
-                    .min(r.k_end as i64) as u32;
-                c.skipped_octree += (next - ray.k) as u64;
-                ray.k = next;
+                c.skipped_octree += jump(k, ray, cell, shift);
                 return true;
             }
         }
@@ -314,28 +319,16 @@ fn step(
             ((local[2] as usize * BRICK) + local[1] as usize) * BRICK + local[0] as usize;
         if use_cic && plan.cic.is_invisible(b, cell_index) {
             // Known-invisible cell: jump out of it with one bit test.
-            let next = exit_k(k, &r, cell, 0)
-                .max(ray.k as i64 + 1)
-                .min(r.k_end as i64) as u32;
-            c.skipped_cic += (next - ray.k) as u64;
-            ray.k = next;
+            c.skipped_cic += jump(k, ray, cell, 0);
             return true;
         }
         let v = k.corners(cell);
         if use_cic {
-            let (mut mn, mut mx) = (v[0], v[0]);
-            for &x in &v[1..] {
-                mn = mn.min(x);
-                mx = mx.max(x);
-            }
+            let (mn, mx) = corner_range(&v);
             if k.lut.table.invisible(mn, mx) {
                 plan.cic.mark(b, cell_index);
                 c.cic_marked += 1;
-                let next = exit_k(k, &r, cell, 0)
-                    .max(ray.k as i64 + 1)
-                    .min(r.k_end as i64) as u32;
-                c.skipped_cic += (next - ray.k) as u64;
-                ray.k = next;
+                c.skipped_cic += jump(k, ray, cell, 0);
                 return true;
             }
         }
