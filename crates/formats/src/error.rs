@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 #[non_exhaustive]
 pub enum FormatError {
     /// The file or folder could not be read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: cannot read", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -59,7 +59,7 @@ pub enum FormatError {
         reason: String,
     },
     /// The header describes a volume the storage refuses (too large, zero dims, bad geometry).
-    #[error("{}: {source}", path.display())]
+    #[error("{}: not a usable volume", path.display())]
     Volume {
         /// The file.
         path: PathBuf,
