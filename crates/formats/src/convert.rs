@@ -2,7 +2,6 @@
 
 use crate::{FormatError, ReadOptions};
 use brickcast_volume::{BrickedVolumeBuilder, Mat4, ValueEncoding, Volume};
-use rayon::prelude::*;
 use std::path::Path;
 
 /// A sample type as files store it.
@@ -179,11 +178,13 @@ pub(crate) fn checked_data_len(
     Ok(n)
 }
 
-/// Builds a volume from a dense x-fastest array of samples, choosing the storage plan from the data's range.
+/// Builds a volume from a stream of x-fastest samples, slice by slice, holding one slice of the source at a
+/// time. `open` yields the stream positioned at the first voxel; it is called a second time when the sample
+/// type is wider than 16 bits, after a first pass that finds the value range for the storage plan.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn volume_from_samples(
+pub(crate) fn volume_from_stream<R: std::io::Read>(
     path: &Path,
-    bytes: &[u8],
+    open: impl Fn() -> Result<R, FormatError>,
     sample: SampleType,
     big_endian: bool,
     dims: [usize; 3],
@@ -192,50 +193,58 @@ pub(crate) fn volume_from_samples(
     world_from_voxel: Mat4,
     opts: &ReadOptions,
 ) -> Result<Volume, FormatError> {
-    let count = dims[0] * dims[1] * dims[2];
-    let needed = count * sample.size();
-    if bytes.len() < needed {
-        return Err(FormatError::Truncated {
-            path: path.to_path_buf(),
-            what: "voxel data".into(),
-            expected: needed as u64,
-            actual: bytes.len() as u64,
-        });
-    }
-    let (lo, hi) = (0..count)
-        .into_par_iter()
-        .with_min_len(1 << 16)
-        .map(|i| sample.get(bytes, i, big_endian))
-        .filter(|v| !v.is_nan())
-        .fold(
-            || (f64::INFINITY, f64::NEG_INFINITY),
-            |(a, b), v| (a.min(v), b.max(v)),
-        )
-        .reduce(
-            || (f64::INFINITY, f64::NEG_INFINITY),
-            |x, y| (x.0.min(y.0), x.1.max(y.1)),
-        );
-    let (lo, hi) = if lo.is_finite() && hi.is_finite() {
-        (lo, hi)
-    } else {
-        (0.0, 0.0)
+    let plane = dims[0] * dims[1];
+    let slice_bytes = plane * sample.size();
+    let mut buf = vec![0u8; slice_bytes];
+    let truncated = |z: usize, e: std::io::Error| FormatError::Truncated {
+        path: path.to_path_buf(),
+        what: format!("voxel data of slice {z} ({e})"),
+        expected: (dims[2] * slice_bytes) as u64,
+        actual: (z * slice_bytes) as u64,
     };
-    let plan = StoragePlan::for_range(sample, lo, hi);
+    let plan = match sample {
+        // Narrow integers keep their values without a range scan (shifted by the type's minimum if signed).
+        SampleType::U8 => StoragePlan::for_range(sample, 0.0, 255.0),
+        SampleType::I8 => StoragePlan::for_range(sample, -128.0, 127.0),
+        SampleType::U16 => StoragePlan::for_range(sample, 0.0, 65535.0),
+        SampleType::I16 => StoragePlan::for_range(sample, -32768.0, 32767.0),
+        _ => {
+            let mut r = open()?;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for z in 0..dims[2] {
+                r.read_exact(&mut buf).map_err(|e| truncated(z, e))?;
+                for i in 0..plane {
+                    let v = sample.get(&buf, i, big_endian);
+                    if !v.is_nan() {
+                        lo = lo.min(v);
+                        hi = hi.max(v);
+                    }
+                }
+            }
+            if !(lo.is_finite() && hi.is_finite()) {
+                (lo, hi) = (0.0, 0.0);
+            }
+            StoragePlan::for_range(sample, lo, hi)
+        }
+    };
     let mut b = BrickedVolumeBuilder::new(dims, opts.limit_bytes)
         .map_err(|e| FormatError::volume(path, e))?;
-    let plane = dims[0] * dims[1];
-    b.fill_slices::<(), _>(|w| {
-        let base = w.z * plane;
+    let mut r = open()?;
+    b.fill_slices_in_order(|w| {
+        r.read_exact(&mut buf).map_err(|e| truncated(w.z, e))?;
         for (i, v) in w.values.iter_mut().enumerate() {
-            *v = plan.store(sample.get(bytes, base + i, big_endian));
+            *v = plan.store(sample.get(&buf, i, big_endian));
         }
         Ok(())
-    })
-    .expect("infallible fill");
+    })?;
     let spacing = opts.spacing.unwrap_or(spacing);
-    let enc = plan.encoding(rescale[0], rescale[1]);
-    Volume::new(b.finish(), spacing, world_from_voxel, enc)
-        .map_err(|e| FormatError::volume(path, e))
+    Volume::new(
+        b.finish(),
+        spacing,
+        world_from_voxel,
+        plan.encoding(rescale[0], rescale[1]),
+    )
+    .map_err(|e| FormatError::volume(path, e))
 }
 
 /// `world_from_voxel` for axis-aligned LPS geometry with the given spacing and origin.

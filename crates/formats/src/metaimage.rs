@@ -2,12 +2,15 @@
 //! TransformMatrix (or Orientation / Rotation), Offset (or Position / Origin), CompressedData (zlib),
 //! BinaryDataByteOrderMSB, HeaderSize. ITK writes its geometry in LPS, which is brickcast's world.
 
-use crate::convert::{check_spacing, volume_from_samples, SampleType};
-use crate::util::{inflate, is_gzip, parse_dims, parse_numbers, read_file};
+use crate::convert::{check_spacing, volume_from_stream, SampleType};
+use crate::util::{is_gzip, parse_dims, parse_numbers, read_head, Codec, Segment, Segments};
 use crate::{FormatError, LoadReport, ReadOptions};
 use brickcast_volume::{Mat3, Mat4, Volume};
 use std::collections::HashMap;
 use std::path::Path;
+
+/// Longest MetaImage header read, bytes.
+const HEAD_CAP: usize = 1 << 20;
 
 fn sample_type(path: &Path, t: &str) -> Result<SampleType, FormatError> {
     Ok(match t {
@@ -29,7 +32,8 @@ fn sample_type(path: &Path, t: &str) -> Result<SampleType, FormatError> {
 }
 
 pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {
-    let file = read_file(path, opts.limit_bytes)?;
+    // The header is at most HEAD_CAP bytes; the data after it (or in its file) are streamed.
+    let (file, file_len) = read_head(path, HEAD_CAP)?;
     let mut fields: HashMap<String, String> = HashMap::new();
     let mut pos = 0usize;
     let mut data_start = None;
@@ -126,9 +130,15 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let wfv = Mat4::from_linear_translation(&dir.mul(&Mat3::diag(spacing)), origin);
     let data_len = crate::convert::checked_data_len(path, dims, sample, opts)?;
 
-    let (raw, files_read): (Vec<u8>, usize) = if data_file == "LOCAL" {
-        let start = data_start.unwrap_or(file.len());
-        (file[start..].to_vec(), 1)
+    let (data_path, base, data_file_len, files_read) = if data_file == "LOCAL" {
+        let Some(start) = data_start else {
+            return Err(FormatError::field(
+                path,
+                "ElementDataFile",
+                format!("not found in the first {HEAD_CAP} bytes"),
+            ));
+        };
+        (path.to_path_buf(), start as u64, file_len, 1)
     } else {
         if Path::new(data_file).is_absolute() || data_file.split(['/', '\\']).any(|c| c == "..") {
             return Err(FormatError::field(
@@ -144,38 +154,40 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
             });
         }
         let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
-        (read_file(&p, opts.limit_bytes)?, 2)
+        let len = std::fs::metadata(&p)
+            .map_err(|e| FormatError::io(&p, e))?
+            .len();
+        (p, 0, len, 2)
     };
-    let mut body = if compressed {
-        inflate(path, &raw, is_gzip(&raw), data_len)?
-    } else {
-        raw
+    let mut seg = Segment {
+        path: data_path,
+        offset: base,
+        codec: Codec::Raw,
+        skip: 0,
+        len: data_len as u64,
     };
+    if compressed {
+        let (magic, _) = read_head(&seg.path, (seg.offset + 2) as usize)?;
+        seg.codec = if is_gzip(magic.get(seg.offset as usize..).unwrap_or(&[])) {
+            Codec::Gzip
+        } else {
+            Codec::Zlib
+        };
+    }
     if let Some(hs) = get("HeaderSize") {
         let hs: i64 = hs
             .parse()
             .map_err(|e| FormatError::field(path, "HeaderSize", format!("{e}")))?;
-        if hs == -1 {
+        if hs == -1 && !compressed {
             // -1: the data are the last bytes of the file.
-            if body.len() >= data_len {
-                body.drain(..body.len() - data_len);
-            }
+            seg.offset = data_file_len.saturating_sub(data_len as u64).max(base);
         } else if hs >= 0 {
-            let hs = hs as usize;
-            if hs > body.len() {
-                return Err(FormatError::Truncated {
-                    path: path.into(),
-                    what: "HeaderSize".into(),
-                    expected: hs as u64,
-                    actual: body.len() as u64,
-                });
-            }
-            body.drain(..hs);
+            seg.skip = hs as u64;
         }
     }
-    let vol = volume_from_samples(
+    let vol = volume_from_stream(
         path,
-        &body,
+        || Ok(Segments::new(vec![seg.clone()])),
         sample,
         big_endian,
         dims,

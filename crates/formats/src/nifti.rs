@@ -3,10 +3,11 @@
 //! World coordinates in NIfTI are RAS; brickcast's patient space is LPS (as DICOM), so x and y are negated.
 //! The sform is used when `sform_code > 0`, else the qform when `qform_code > 0`, else the pixdim scaling.
 
-use crate::convert::{check_spacing, volume_from_samples, SampleType};
-use crate::util::{inflate, is_gzip, read_file};
+use crate::convert::{check_spacing, volume_from_stream, SampleType};
+use crate::util::is_gzip;
 use crate::{FormatError, LoadReport, ReadOptions};
 use brickcast_volume::{Mat3, Mat4, Volume};
+use std::io::Read;
 use std::path::Path;
 
 struct Header {
@@ -286,38 +287,25 @@ fn ras_from_voxel(path: &Path, h: &Header, spacing: [f64; 3]) -> Result<Mat4, Fo
 }
 
 pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {
-    let file = read_file(path, opts.limit_bytes)?;
-    // The header decides how much data to expect; inflate just the header first, then the whole within bounds.
-    let gz = is_gzip(&file);
-    let head = if gz {
-        inflate_prefix(path, &file, 544)?
-    } else {
-        file[..file.len().min(544)].to_vec()
+    // Only the header is read up front; the voxels are streamed slice by slice into the bricked storage.
+    let gz = {
+        let mut magic = [0u8; 2];
+        let mut f = std::fs::File::open(path).map_err(|e| FormatError::io(path, e))?;
+        let n = f.read(&mut magic).map_err(|e| FormatError::io(path, e))?;
+        is_gzip(&magic[..n])
     };
+    let mut head = Vec::with_capacity(544);
+    open_stream(path, gz)?
+        .take(544)
+        .read_to_end(&mut head)
+        .map_err(|e| FormatError::field(path, "header", format!("cannot read: {e}")))?;
     let h = parse_header(path, &head)?;
     let spacing = check_spacing(
         path,
         "pixdim[1..3]",
         [h.pixdim[1].abs(), h.pixdim[2].abs(), h.pixdim[3].abs()],
     )?;
-    let data_len = crate::convert::checked_data_len(path, h.dims, h.sample, opts)?;
-    let total = h
-        .vox_offset
-        .checked_add(data_len)
-        .ok_or_else(|| FormatError::field(path, "vox_offset", "overflows"))?;
-    let body = if gz {
-        inflate(path, &file, true, total)?
-    } else {
-        file
-    };
-    if body.len() < total {
-        return Err(FormatError::Truncated {
-            path: path.into(),
-            what: "NIfTI voxel data".into(),
-            expected: total as u64,
-            actual: body.len() as u64,
-        });
-    }
+    crate::convert::checked_data_len(path, h.dims, h.sample, opts)?;
     let (slope, inter) = if h.slope == 0.0 || !h.slope.is_finite() {
         (1.0, 0.0)
     } else {
@@ -327,9 +315,28 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     let lps_from_ras = Mat4::from_linear_translation(&Mat3::diag([-1.0, -1.0, 1.0]), [0.0; 3]);
     let lps = mat4_mul(&lps_from_ras, &ras);
     let spacing_eff = column_norms(&lps);
-    let vol = volume_from_samples(
+    let voxels = || -> Result<Box<dyn Read>, FormatError> {
+        let mut r = open_stream(path, gz)?;
+        let skipped = std::io::copy(
+            &mut (&mut r).take(h.vox_offset as u64),
+            &mut std::io::sink(),
+        )
+        .map_err(|e| {
+            FormatError::field(path, "vox_offset", format!("cannot read up to it: {e}"))
+        })?;
+        if skipped < h.vox_offset as u64 {
+            return Err(FormatError::Truncated {
+                path: path.into(),
+                what: "NIfTI header and extensions".into(),
+                expected: h.vox_offset as u64,
+                actual: skipped,
+            });
+        }
+        Ok(r)
+    };
+    let vol = volume_from_stream(
         path,
-        &body[h.vox_offset..total],
+        voxels,
         h.sample,
         h.big_endian,
         h.dims,
@@ -342,14 +349,17 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
     Ok((vol, report))
 }
 
-fn inflate_prefix(path: &Path, data: &[u8], n: usize) -> Result<Vec<u8>, FormatError> {
-    use std::io::Read;
-    let mut out = Vec::with_capacity(n);
-    flate2::read::MultiGzDecoder::new(data)
-        .take(n as u64)
-        .read_to_end(&mut out)
-        .map_err(|e| FormatError::field(path, "gzip stream", format!("cannot inflate: {e}")))?;
-    Ok(out)
+/// The file's bytes, inflated when gzip-compressed.
+fn open_stream(path: &Path, gz: bool) -> Result<Box<dyn Read>, FormatError> {
+    let f = std::io::BufReader::with_capacity(
+        64 << 10,
+        std::fs::File::open(path).map_err(|e| FormatError::io(path, e))?,
+    );
+    Ok(if gz {
+        Box::new(flate2::read::MultiGzDecoder::new(f))
+    } else {
+        Box::new(f)
+    })
 }
 
 pub(crate) fn mat4_mul(a: &Mat4, b: &Mat4) -> Mat4 {

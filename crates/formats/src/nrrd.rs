@@ -1,12 +1,15 @@
 //! NRRD (`.nrrd` with attached data, `.nhdr` with detached data): raw and gzip encodings, endianness,
 //! `space directions` / `space origin` / `spacings`, and `data file` lists (`LIST` and the `%d` pattern form).
 
-use crate::convert::{check_spacing, volume_from_samples, SampleType};
-use crate::util::{inflate, parse_dims, parse_numbers, read_file};
+use crate::convert::{check_spacing, volume_from_stream, SampleType};
+use crate::util::{parse_dims, parse_numbers, read_head, Codec, Segment, Segments};
 use crate::{FormatError, LoadReport, ReadOptions};
 use brickcast_volume::{Mat3, Mat4, Volume};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+/// Longest NRRD header read, bytes.
+const HEAD_CAP: usize = 1 << 20;
 
 fn sample_type(path: &Path, t: &str) -> Result<SampleType, FormatError> {
     Ok(match t.trim() {
@@ -46,7 +49,8 @@ fn parse_vectors(path: &Path, field: &str, s: &str) -> Result<Vec<[f64; 3]>, For
 }
 
 pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {
-    let file = read_file(path, opts.limit_bytes)?;
+    // The header is at most HEAD_CAP bytes; attached data after it are streamed, never read whole.
+    let (file, _) = read_head(path, HEAD_CAP)?;
     if !file.starts_with(b"NRRD000") {
         return Err(FormatError::field(
             path,
@@ -199,29 +203,44 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         None => 0,
     };
 
-    let mut files_read = 1;
-    let body: Vec<u8> = match get("data file") {
+    let codec = if gzip { Codec::Gzip } else { Codec::Raw };
+    let segments: Vec<Segment> = match get("data file") {
         None => {
-            let attached = &file[data_start..];
-            decode(path, attached, gzip, skip, data_len)?
+            if data_start >= file.len() && file.len() >= HEAD_CAP {
+                return Err(FormatError::field(
+                    path,
+                    "header",
+                    format!("longer than {HEAD_CAP} bytes"),
+                ));
+            }
+            vec![Segment {
+                path: path.into(),
+                offset: data_start as u64,
+                codec,
+                skip: skip as u64,
+                len: data_len as u64,
+            }]
         }
         Some(spec) => {
             let dir = path.parent().unwrap_or(Path::new("."));
             let names = data_file_names(path, spec, get("data file list"), dims[2])?;
-            let per_file = data_len / names.len();
-            let mut out = Vec::with_capacity(data_len);
-            for n in &names {
-                let p: PathBuf = dir.join(n);
-                let raw = read_file(&p, opts.limit_bytes)?;
-                out.extend_from_slice(&decode(&p, &raw, gzip, skip, per_file)?);
-            }
-            files_read = names.len();
-            out
+            let per_file = (data_len / names.len()) as u64;
+            names
+                .iter()
+                .map(|n| Segment {
+                    path: dir.join(n),
+                    offset: 0,
+                    codec,
+                    skip: skip as u64,
+                    len: per_file,
+                })
+                .collect()
         }
     };
-    let vol = volume_from_samples(
+    let files_read = segments.len();
+    let vol = volume_from_stream(
         path,
-        &body,
+        || Ok(Segments::new(segments.clone())),
         sample,
         big_endian,
         dims,
@@ -234,37 +253,6 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         vol,
         LoadReport::file("nrrd", sample, [1.0, 0.0], files_read),
     ))
-}
-
-/// Decodes one chunk of data, requiring exactly `len` bytes after `skip`.
-fn decode(
-    path: &Path,
-    data: &[u8],
-    gzip: bool,
-    skip: usize,
-    len: usize,
-) -> Result<Vec<u8>, FormatError> {
-    let raw: Vec<u8> = if gzip {
-        inflate(
-            path,
-            data,
-            true,
-            len.checked_add(skip)
-                .ok_or_else(|| FormatError::field(path, "byte skip", "overflows"))?,
-        )?
-    } else {
-        data.to_vec()
-    };
-    let need = skip + len;
-    if raw.len() < need {
-        return Err(FormatError::Truncated {
-            path: path.into(),
-            what: "NRRD data".into(),
-            expected: need as u64,
-            actual: raw.len() as u64,
-        });
-    }
-    Ok(raw[skip..need].to_vec())
 }
 
 /// File names of a detached header: one name, a `%d` pattern `fmt min max step [subdim]`, or a LIST.

@@ -1,7 +1,7 @@
 //! Headerless raw volumes described on the command line.
 
-use crate::convert::{check_spacing, volume_from_samples};
-use crate::util::read_file;
+use crate::convert::{check_spacing, volume_from_stream};
+use crate::util::{Codec, Segment, Segments};
 use crate::{FormatError, LoadReport, RawSpec, ReadOptions};
 use std::path::Path;
 
@@ -11,8 +11,10 @@ pub(crate) fn load(
     opts: &ReadOptions,
 ) -> Result<(brickcast_volume::Volume, LoadReport), FormatError> {
     let len = crate::convert::checked_data_len(path, spec.dims, spec.sample, opts)?;
-    let data = read_file(path, opts.limit_bytes)?;
-    if data.len() != len {
+    let size = std::fs::metadata(path)
+        .map_err(|e| FormatError::io(path, e))?
+        .len();
+    if size != len as u64 {
         return Err(FormatError::field(
             path,
             "--raw-dims",
@@ -20,15 +22,22 @@ pub(crate) fn load(
                 "{:?} of {} need {len} bytes, the file has {}",
                 spec.dims,
                 spec.sample.name(),
-                data.len()
+                size
             ),
         ));
     }
     let spacing = check_spacing(path, "--spacing", opts.spacing.unwrap_or([1.0; 3]))?;
     let wfv = crate::convert::axis_aligned(spacing, [0.0; 3]);
-    let vol = volume_from_samples(
+    let seg = Segment {
+        path: path.into(),
+        offset: 0,
+        codec: Codec::Raw,
+        skip: 0,
+        len: len as u64,
+    };
+    let vol = volume_from_stream(
         path,
-        &data,
+        || Ok(Segments::new(vec![seg.clone()])),
         spec.sample,
         spec.big_endian,
         spec.dims,

@@ -4,51 +4,6 @@ use crate::FormatError;
 use std::io::Read;
 use std::path::Path;
 
-/// Reads a whole file, refusing files larger than `limit` bytes.
-pub(crate) fn read_file(path: &Path, limit: u64) -> Result<Vec<u8>, FormatError> {
-    let meta = std::fs::metadata(path).map_err(|e| FormatError::io(path, e))?;
-    if meta.len() > limit {
-        return Err(FormatError::field(
-            path,
-            "file size",
-            format!(
-                "{} bytes, over the allocation limit of {limit} bytes",
-                meta.len()
-            ),
-        ));
-    }
-    std::fs::read(path).map_err(|e| FormatError::io(path, e))
-}
-
-/// Inflates gzip (`gzip == true`) or zlib data, producing at most `max_out` bytes; more is an error.
-pub(crate) fn inflate(
-    path: &Path,
-    data: &[u8],
-    gzip: bool,
-    max_out: usize,
-) -> Result<Vec<u8>, FormatError> {
-    let mut out = Vec::with_capacity(max_out.min(1 << 30));
-    let cap = max_out as u64 + 1;
-    let res = if gzip {
-        flate2::read::MultiGzDecoder::new(data)
-            .take(cap)
-            .read_to_end(&mut out)
-    } else {
-        flate2::read::ZlibDecoder::new(data)
-            .take(cap)
-            .read_to_end(&mut out)
-    };
-    res.map_err(|e| FormatError::field(path, "compressed data", format!("cannot inflate: {e}")))?;
-    if out.len() > max_out {
-        return Err(FormatError::field(
-            path,
-            "compressed data",
-            format!("inflates to more than the {max_out} bytes the header describes"),
-        ));
-    }
-    Ok(out)
-}
-
 /// True when `data` starts with the gzip magic.
 pub(crate) fn is_gzip(data: &[u8]) -> bool {
     data.starts_with(&[0x1f, 0x8b])
@@ -101,4 +56,103 @@ pub(crate) fn parse_dims(path: &Path, field: &str, s: &str) -> Result<[usize; 3]
         ));
     }
     Ok(d)
+}
+
+/// Reads the head of a file: at most `cap` bytes. Returns the bytes and the file's length.
+pub(crate) fn read_head(path: &Path, cap: usize) -> Result<(Vec<u8>, u64), FormatError> {
+    let f = std::fs::File::open(path).map_err(|e| FormatError::io(path, e))?;
+    let len = f.metadata().map_err(|e| FormatError::io(path, e))?.len();
+    let mut head = Vec::with_capacity(cap.min(len as usize));
+    f.take(cap as u64)
+        .read_to_end(&mut head)
+        .map_err(|e| FormatError::io(path, e))?;
+    Ok((head, len))
+}
+
+/// How the bytes of one data segment are stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Codec {
+    /// As they are.
+    Raw,
+    /// gzip stream.
+    Gzip,
+    /// zlib stream.
+    Zlib,
+}
+
+/// One run of voxel bytes: `len` bytes that start `skip` bytes into the (decoded) stream found at `offset`
+/// in `path`.
+#[derive(Clone, Debug)]
+pub(crate) struct Segment {
+    pub path: std::path::PathBuf,
+    pub offset: u64,
+    pub codec: Codec,
+    pub skip: u64,
+    pub len: u64,
+}
+
+/// Reads segments one after the other, each exactly `len` bytes long (a short one is an `UnexpectedEof` error
+/// naming its file), opening one file at a time.
+pub(crate) struct Segments {
+    segs: Vec<Segment>,
+    next: usize,
+    cur: Option<(Box<dyn Read>, u64)>,
+}
+
+impl Segments {
+    pub(crate) fn new(segs: Vec<Segment>) -> Self {
+        Self {
+            segs,
+            next: 0,
+            cur: None,
+        }
+    }
+
+    fn open(s: &Segment) -> std::io::Result<Box<dyn Read>> {
+        use std::io::{Seek, SeekFrom};
+        let mut f = std::fs::File::open(&s.path)?;
+        f.seek(SeekFrom::Start(s.offset))?;
+        let f = std::io::BufReader::with_capacity(64 << 10, f);
+        let mut r: Box<dyn Read> = match s.codec {
+            Codec::Raw => Box::new(f),
+            Codec::Gzip => Box::new(flate2::read::MultiGzDecoder::new(f)),
+            Codec::Zlib => Box::new(flate2::read::ZlibDecoder::new(f)),
+        };
+        let skipped = std::io::copy(&mut (&mut r).take(s.skip), &mut std::io::sink())?;
+        if skipped < s.skip {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::UnexpectedEof,
+                format!("{}: shorter than its byte skip", s.path.display()),
+            ));
+        }
+        Ok(Box::new(r.take(s.len)))
+    }
+}
+
+impl Read for Segments {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            if self.cur.is_none() {
+                let Some(s) = self.segs.get(self.next) else {
+                    return Ok(0);
+                };
+                self.cur = Some((Self::open(s)?, 0));
+                self.next += 1;
+            }
+            let (r, got) = self.cur.as_mut().expect("segment open");
+            let n = r.read(buf)?;
+            if n > 0 {
+                *got += n as u64;
+                return Ok(n);
+            }
+            let s = &self.segs[self.next - 1];
+            if *got < s.len {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::UnexpectedEof,
+                    format!("{}: {} of {} data bytes", s.path.display(), got, s.len),
+                ));
+            }
+            self.cur = None;
+        }
+    }
 }

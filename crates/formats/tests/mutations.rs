@@ -119,8 +119,12 @@ fn mutations(data: &[u8], head: usize, n: usize, seed: u64, text_header: bool) -
 /// Serializes the tests: the allocation counters are process-wide.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// Every test holds this for its whole run, so no other test allocates while one measures.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn run(label: &str, target: &Path, input: &Path, muts: Vec<Vec<u8>>) -> (usize, usize) {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let opts = ReadOptions {
         limit_bytes: LIMIT,
         ..Default::default()
@@ -172,6 +176,7 @@ fn tmp(tag: &str) -> PathBuf {
 
 #[test]
 fn dicom_slice_mutations() {
+    let _guard = serial();
     let Some(dir) = data_path("lidc-chest-ct-dicom/dicom") else {
         return;
     };
@@ -203,6 +208,7 @@ fn dicom_slice_mutations() {
 
 #[test]
 fn nifti_mutations() {
+    let _guard = serial();
     let Some(src) = data_path("totalseg-ct-nifti/example_ct.nii.gz") else {
         return;
     };
@@ -227,6 +233,7 @@ fn nifti_mutations() {
 
 #[test]
 fn nrrd_mutations() {
+    let _guard = serial();
     let Some(src) = data_path("pyradiomics-brain-mr-nrrd/brain1_image.nrrd") else {
         return;
     };
@@ -260,6 +267,7 @@ fn nrrd_mutations() {
 
 #[test]
 fn metaimage_mutations() {
+    let _guard = serial();
     let Some(src) = data_path("vtkjs-lidc2-ct-mha/LIDC2.mha") else {
         return;
     };
@@ -281,6 +289,7 @@ fn metaimage_mutations() {
 
 #[test]
 fn regression_absurd_headers_are_clean_errors() {
+    let _guard = serial();
     // Hand-made crashers of the kind the mutations find: each must be an error naming the field.
     let d = tmp("abs");
     let cases: [(&str, &[u8], &str); 4] = [
@@ -309,6 +318,7 @@ fn regression_absurd_headers_are_clean_errors() {
 
 #[test]
 fn regression_dicom_crashers_found_by_mutation() {
+    let _guard = serial();
     // Two mutations once made dicom-rs allocate over a gigabyte: a VR byte flipped to an unknown VR, and an
     // SH element turned into SL with a length (10) that is no multiple of 4. Both are now clean errors.
     let Some(dir) = data_path("sag-anon-mr-dicom") else {
@@ -336,4 +346,27 @@ fn regression_dicom_crashers_found_by_mutation() {
     let (ok, err) = run("dicom-crashers", &target, &d, vec![unknown, misaligned]);
     assert_eq!((ok, err), (0, 2));
     let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn issue5_peak_memory_while_loading_stays_under_1_3x() {
+    // Streaming readers: the heap never holds much more than the bricked volume itself.
+    let _guard = serial();
+    for rel in [
+        "lidc-chest-ct-dicom/dicom",
+        "totalseg-ct-nifti/ct_cropped.nii.gz",
+        "totalseg-ct-nifti/example_ct.nii.gz",
+    ] {
+        let Some(p) = data_path(rel) else { return };
+        let before = LIVE.load(Ordering::Relaxed);
+        PEAK.store(before, Ordering::Relaxed);
+        let (v, _) = load(p.to_str().unwrap(), &ReadOptions::default(), &no_progress).unwrap();
+        let peak = PEAK.load(Ordering::Relaxed).saturating_sub(before);
+        let ratio = peak as f64 / v.storage_bytes() as f64;
+        eprintln!("{rel}: peak heap {peak} bytes = {ratio:.3}x the bricked volume");
+        assert!(
+            ratio < 1.3,
+            "{rel}: loading peaked at {ratio:.3}x the volume"
+        );
+    }
 }

@@ -359,3 +359,53 @@ fn phantom_orientation_is_known() {
     assert!(hu(32, 61, 31) < -900.0, "air at the back");
     assert!(hu(32, 32, 56) > 500.0, "skull at the top");
 }
+
+#[test]
+fn raw_volume_matches_the_nrrd_it_came_from() {
+    // The headsq slices concatenated are a headerless raw volume: 64x64x93, 16-bit little endian.
+    let Some(dir) = data_path("vtk-headsq-raw") else {
+        return;
+    };
+    let t = TempDir::new("raw");
+    let mut raw = Vec::new();
+    for i in 1..=93 {
+        raw.extend(std::fs::read(dir.join(format!("quarter.{i}"))).unwrap());
+    }
+    let p = t.0.join("head.raw");
+    std::fs::write(&p, &raw).unwrap();
+    let spec = brickcast_formats::RawSpec {
+        dims: [64, 64, 93],
+        sample: brickcast_formats::SampleType::U16,
+        big_endian: false,
+    };
+    let opts = ReadOptions {
+        raw: Some(spec.clone()),
+        spacing: Some([3.2, 3.2, 1.5]),
+        ..Default::default()
+    };
+    let (v, r) = load(p.to_str().unwrap(), &opts, &no_progress).unwrap();
+    let (n, _) = open("vtk-headsq-raw/quarter.nhdr").unwrap();
+    assert_eq!(
+        (r.format.as_str(), v.dims(), v.spacing()),
+        ("raw", [64, 64, 93], [3.2, 3.2, 1.5])
+    );
+    for &(x, y, z) in &[(0, 0, 0), (31, 40, 50), (63, 63, 92)] {
+        let value = |vol: &Volume| {
+            vol.encoding()
+                .to_value(vol.bricks().voxel([x, y, z]) as f64)
+        };
+        assert_eq!(value(&v), value(&n));
+    }
+    // Wrong dims for the file size: an error naming the option.
+    let bad = ReadOptions {
+        raw: Some(brickcast_formats::RawSpec {
+            dims: [64, 64, 94],
+            ..spec
+        }),
+        ..Default::default()
+    };
+    let e = load(p.to_str().unwrap(), &bad, &no_progress)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--raw-dims") && e.contains("head.raw"), "{e}");
+}

@@ -139,27 +139,32 @@ impl BrickedVolumeBuilder {
         E: Send,
         F: Fn(SliceWriter<'_>) -> Result<(), E> + Sync,
     {
-        let [nx, ny, nz] = self.dims;
-        let [bx, by, _] = self.brick_counts;
-        let layer_len = bx * by * BRICK_VOXELS;
+        let (dims, counts) = (self.dims, self.brick_counts);
+        let layer_len = counts[0] * counts[1] * BRICK_VOXELS;
         self.data
             .par_chunks_mut(layer_len)
             .enumerate()
             .try_for_each_init(
-                || vec![0u16; nx * ny],
+                || vec![0u16; dims[0] * dims[1]],
                 |slice, (layer, chunk)| {
-                    for zl in 0..BRICK {
-                        let z = layer * BRICK + zl;
-                        if z >= nz {
-                            break;
-                        }
-                        slice.fill(0);
-                        fill(SliceWriter { z, values: slice })?;
-                        scatter_slice(chunk, zl, slice, [nx, ny], [bx, by]);
-                    }
-                    Ok(())
+                    fill_layer(chunk, layer, slice, dims, counts, &mut |w| fill(w))
                 },
             )
+    }
+
+    /// Fills every slice in order, z = 0, 1, …, on the calling thread: for sources that can only be read
+    /// sequentially (a compressed stream). Holds one slice of scratch.
+    pub fn fill_slices_in_order<E>(
+        &mut self,
+        mut fill: impl FnMut(SliceWriter<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let (dims, counts) = (self.dims, self.brick_counts);
+        let layer_len = counts[0] * counts[1] * BRICK_VOXELS;
+        let mut slice = vec![0u16; dims[0] * dims[1]];
+        for (layer, chunk) in self.data.chunks_mut(layer_len).enumerate() {
+            fill_layer(chunk, layer, &mut slice, dims, counts, &mut fill)?;
+        }
+        Ok(())
     }
 
     /// Pads the far edges, computes the value range and freezes the storage.
@@ -194,6 +199,27 @@ impl BrickedVolumeBuilder {
             range,
         }
     }
+}
+
+/// Fills the (up to) 32 slices of brick layer `layer` through `fill`.
+fn fill_layer<E>(
+    chunk: &mut [u16],
+    layer: usize,
+    slice: &mut [u16],
+    [nx, ny, nz]: [usize; 3],
+    [bx, by, _]: [usize; 3],
+    fill: &mut impl FnMut(SliceWriter<'_>) -> Result<(), E>,
+) -> Result<(), E> {
+    for zl in 0..BRICK {
+        let z = layer * BRICK + zl;
+        if z >= nz {
+            break;
+        }
+        slice.fill(0);
+        fill(SliceWriter { z, values: slice })?;
+        scatter_slice(chunk, zl, slice, [nx, ny], [bx, by]);
+    }
+    Ok(())
 }
 
 /// Writes slice `zl` of a brick layer, replicating the last column and row into the x and y padding.
