@@ -30,6 +30,23 @@ enum Command {
     Info(InfoArgs),
     /// Reproduce the paper's experiments on a scan.
     Bench(bench::BenchArgs),
+    /// Serve an interactive viewer in the browser (loopback only unless --host says otherwise).
+    View(ViewCmd),
+}
+
+#[derive(Args)]
+struct ViewCmd {
+    #[command(flatten)]
+    input: input::InputArgs,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1")]
+    host: std::net::IpAddr,
+    /// Port to listen on (0 = any free port).
+    #[arg(long, default_value_t = 8080)]
+    port: u16,
+    /// Folder whose scans the page may open (nothing outside it is readable).
+    #[arg(long)]
+    root: Option<PathBuf>,
 }
 
 #[derive(Args, Clone)]
@@ -280,12 +297,42 @@ fn info(a: InfoArgs) -> Result<()> {
     Ok(())
 }
 
+fn view(a: ViewCmd) -> Result<()> {
+    let root = a
+        .root
+        .as_deref()
+        .map(|r| {
+            brickcast_viewer::root::Root::new(r).with_context(|| format!("--root {}", r.display()))
+        })
+        .transpose()?;
+    let (vol, report) = a.input.load()?;
+    let name = if a.input.input.starts_with("demo") {
+        a.input.input.clone()
+    } else {
+        std::path::Path::new(&a.input.input)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| a.input.input.clone())
+    };
+    let loaded = brickcast_viewer::Loaded::new(vol, &report, &name);
+    let state = brickcast_viewer::AppState::new(loaded, root, a.input.options()?);
+    let addr = std::net::SocketAddr::new(a.host, a.port);
+    brickcast_viewer::run_blocking(addr, state, |bound| {
+        if !bound.ip().is_loopback() {
+            eprintln!("brickcast: warning: listening on {bound}, reachable from other machines");
+        }
+        println!("brickcast viewer: http://{bound}/  (Ctrl-C to stop)");
+    })
+    .with_context(|| format!("serving on {addr}"))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let res = match cli.command {
         Command::Render(a) => render(a),
         Command::Info(a) => info(a),
         Command::Bench(a) => bench::run(a),
+        Command::View(a) => view(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

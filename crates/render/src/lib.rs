@@ -29,7 +29,8 @@ pub use camera::{Camera, RayFrame, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{Kernel, ShadeParams};
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::ops::Deref;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 pub use tf::{Lut, TransferFunction};
 
@@ -99,7 +100,7 @@ impl Default for RenderOptions {
 }
 
 /// What a frame did (DESIGN.md §7).
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     /// Pixels.
     pub rays: u64,
@@ -213,8 +214,11 @@ struct ClassState {
 }
 
 /// A volume ready to render: pre-processed once (statistics), classified per transfer function.
-pub struct Renderer<'v> {
-    volume: &'v Volume,
+///
+/// `V` is how the renderer holds its volume: a borrow (`&Volume`) for a one-shot render, or an
+/// `Arc<Volume>` where the renderer must own it (the viewer's sessions, which outlive any stack frame).
+pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
+    volume: V,
     addr: Addressing,
     stats: BrickStats,
     state: Option<ClassState>,
@@ -222,13 +226,14 @@ pub struct Renderer<'v> {
     pools: Mutex<HashMap<usize, std::sync::Arc<rayon::ThreadPool>>>,
 }
 
-impl<'v> Renderer<'v> {
+impl<V: Deref<Target = Volume>> Renderer<V> {
     /// Pre-processing: addressing tables and per-brick statistics.
-    pub fn new(volume: &'v Volume) -> Self {
+    pub fn new(volume: V) -> Self {
         let stats = BrickStats::build(volume.bricks());
+        let addr = Addressing::new(volume.bricks());
         Self {
             volume,
-            addr: Addressing::new(volume.bricks()),
+            addr,
             cic: Cic::new(stats.brick_count()),
             stats,
             state: None,
@@ -238,7 +243,7 @@ impl<'v> Renderer<'v> {
 
     /// The volume.
     pub fn volume(&self) -> &Volume {
-        self.volume
+        &self.volume
     }
 
     /// Pre-rendering after a TF, step or mode change: lookup table, octree classification, and an incremental
@@ -250,7 +255,7 @@ impl<'v> Renderer<'v> {
         mode: ClassifyMode,
     ) -> ClassifyReport {
         let t = Instant::now();
-        let lut = Lut::new(tf, self.volume, step, mode, |v| self.stats.bin(v));
+        let lut = Lut::new(tf, &self.volume, step, mode, |v| self.stats.bin(v));
         let class = Classification::new(&self.stats, &lut.table, mode);
         let changed = match &self.state {
             Some(old) if old.lut.mode == mode => Some(old.lut.table.changed(&lut.table)),
@@ -322,7 +327,7 @@ impl<'v> Renderer<'v> {
             .as_ref()
             .expect("prepare() must be called before render()");
         let t_pre = Instant::now();
-        let frame = RayFrame::new(camera, self.volume);
+        let frame = RayFrame::new(camera, &self.volume);
         let dims = self.volume.dims().map(|d| d as i32);
         let f32m = |m: [[f64; 3]; 3]| m.map(|r| r.map(|v| v as f32));
         let shade = opts.shading.then(|| ShadeParams {

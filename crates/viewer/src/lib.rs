@@ -1,0 +1,210 @@
+//! brickcast's interactive viewer: a local HTTP + WebSocket server that renders a scan with the paper's
+//! ray caster and streams the frames to a page in the browser (the paper's post-rendering step, "sent over
+//! the network to a client").
+//!
+//! - `GET /` serves the page (HTML, CSS and JavaScript embedded in the binary; nothing from a CDN).
+//! - `GET /ws` opens the WebSocket of [`protocol`]: views, transfer functions, settings, folder listings and
+//!   `open` requests in; frames, histogram, progress and errors out.
+//!
+//! Each connection has its own renderer (classification, CIC) over a shared, immutable volume; a scan opened
+//! by two tabs is loaded once.
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod image;
+pub mod protocol;
+pub mod root;
+mod session;
+
+use axum::extract::{State, WebSocketUpgrade};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use brickcast_formats::{FormatError, LoadReport, ReadOptions};
+use brickcast_volume::Volume;
+use protocol::{Histogram, VolumeInfo};
+use root::Root;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, Weak};
+
+pub use session::{default_tf, INTERACTIVE_TARGET_S};
+
+/// A loaded scan with what the page shows of it.
+pub struct Loaded {
+    /// The voxels.
+    pub volume: Arc<Volume>,
+    /// Its description.
+    pub info: VolumeInfo,
+    /// Its histogram.
+    pub histogram: Histogram,
+}
+
+impl Loaded {
+    /// Describes a loaded volume; `name` is what the page shows as its name.
+    pub fn new(volume: Volume, report: &LoadReport, name: &str) -> Self {
+        let (lo, hi) = volume.value_range();
+        let info = VolumeInfo {
+            name: name.into(),
+            format: report.format.clone(),
+            dims: volume.dims(),
+            spacing: volume.spacing(),
+            modality: volume.metadata.modality.clone(),
+            description: volume.metadata.description.clone(),
+            value_range: [lo, hi],
+            bytes: volume.storage_bytes(),
+        };
+        let histogram = image::histogram(&volume);
+        Self {
+            volume: Arc::new(volume),
+            info,
+            histogram,
+        }
+    }
+}
+
+/// What every connection shares.
+pub struct AppState {
+    /// Where `open` may read from (None: opening is disabled).
+    pub root: Option<Root>,
+    /// The scan a new connection starts with.
+    pub initial: Arc<Loaded>,
+    /// Reader options for `open`.
+    pub read_options: ReadOptions,
+    cache: Mutex<HashMap<String, Weak<Loaded>>>,
+}
+
+impl AppState {
+    /// The shared state of a server that starts every connection on `initial`.
+    pub fn new(initial: Loaded, root: Option<Root>, read_options: ReadOptions) -> Arc<Self> {
+        Arc::new(Self {
+            root,
+            initial: Arc::new(initial),
+            read_options,
+            cache: Mutex::new(HashMap::new()),
+        })
+    }
+
+    fn cached(&self, input: &str) -> Option<Arc<Loaded>> {
+        self.cache
+            .lock()
+            .expect("cache")
+            .get(input)
+            .and_then(Weak::upgrade)
+    }
+
+    fn load(
+        &self,
+        input: &str,
+        name: &str,
+        progress: brickcast_formats::Progress<'_>,
+    ) -> Result<Arc<Loaded>, String> {
+        let (vol, report) = brickcast_formats::load(input, &self.read_options, progress).map_err(
+            |e: FormatError| {
+                // The full chain: which file, which field, and the cause.
+                let mut s = e.to_string();
+                let mut src = std::error::Error::source(&e);
+                while let Some(c) = src {
+                    s.push_str(": ");
+                    s.push_str(&c.to_string());
+                    src = c.source();
+                }
+                s
+            },
+        )?;
+        let l = Arc::new(Loaded::new(vol, &report, name));
+        let mut cache = self.cache.lock().expect("cache");
+        cache.retain(|_, w| w.strong_count() > 0);
+        cache.insert(input.to_string(), Arc::downgrade(&l));
+        Ok(l)
+    }
+}
+
+const INDEX_HTML: &str = include_str!("../web/index.html");
+const APP_JS: &str = include_str!("../web/app.js");
+const STYLE_CSS: &str = include_str!("../web/style.css");
+
+fn asset(body: &'static str, mime: &'static str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, mime),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+async fn ws(upgrade: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+    upgrade
+        .max_message_size(protocol::HARD_MESSAGE_BYTES)
+        .max_frame_size(protocol::HARD_MESSAGE_BYTES)
+        .on_upgrade(move |socket| session::run(socket, state))
+}
+
+/// The routes: the page, its script and style, and the WebSocket.
+pub fn router(state: Arc<AppState>) -> Router {
+    Router::new()
+        .route(
+            "/",
+            get(|| async { asset(INDEX_HTML, "text/html; charset=utf-8") }),
+        )
+        .route(
+            "/app.js",
+            get(|| async { asset(APP_JS, "text/javascript; charset=utf-8") }),
+        )
+        .route(
+            "/style.css",
+            get(|| async { asset(STYLE_CSS, "text/css; charset=utf-8") }),
+        )
+        .route("/ws", get(ws))
+        // Browsers ask for an icon; there is none.
+        .route(
+            "/favicon.ico",
+            get(|| async { axum::http::StatusCode::NO_CONTENT }),
+        )
+        .with_state(state)
+}
+
+/// Serves on `listener` until the process ends.
+pub async fn serve(listener: tokio::net::TcpListener, state: Arc<AppState>) -> std::io::Result<()> {
+    axum::serve(listener, router(state)).await
+}
+
+/// Runs a server on its own runtime: binds `addr`, calls `on_bound` with the bound address, serves forever.
+pub fn run_blocking(
+    addr: std::net::SocketAddr,
+    state: Arc<AppState>,
+    on_bound: impl FnOnce(std::net::SocketAddr),
+) -> std::io::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        // Rendering runs on rayon's pool; the runtime only moves messages.
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr).await?;
+        on_bound(listener.local_addr()?);
+        serve(listener, state).await
+    })
+}
+
+/// Starts a server on a background thread (for tests and benchmarks); returns the bound address.
+pub fn spawn(
+    addr: std::net::SocketAddr,
+    state: Arc<AppState>,
+) -> std::io::Result<std::net::SocketAddr> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let err_tx = tx.clone();
+    std::thread::Builder::new()
+        .name("brickcast-viewer".into())
+        .spawn(move || {
+            if let Err(e) = run_blocking(addr, state, |a| {
+                let _ = tx.send(Ok(a));
+            }) {
+                let _ = err_tx.send(Err(e));
+            }
+        })?;
+    rx.recv()
+        .map_err(|_| std::io::Error::other("server thread ended before binding"))?
+}

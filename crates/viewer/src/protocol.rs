@@ -1,0 +1,443 @@
+//! The WebSocket protocol between the page and the server.
+//!
+//! The page sends JSON text messages ([`ClientMsg`]); the server answers with JSON text messages
+//! ([`ServerMsg`]) and with frames as binary messages: a little-endian `u32` header length, the
+//! [`FrameHeader`] as JSON, then the encoded image (JPEG or PNG).
+//!
+//! # Invariants
+//! - Every client message is validated ([`ClientMsg::validate`]) before it touches the renderer.
+//! - One render is in flight per connection; a newer view replaces an older one that has not started.
+
+use brickcast_render::{Counters, TransferFunction};
+use serde::{Deserialize, Serialize};
+
+/// Largest image edge a client may ask for, pixels.
+pub const MAX_EDGE: usize = 4096;
+/// Largest text message accepted, bytes (bigger ones get an error reply; see also the hard limit).
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
+/// Messages above this size close the connection (the WebSocket layer refuses them), bytes.
+pub const HARD_MESSAGE_BYTES: usize = 1024 * 1024;
+/// Largest number of points in a transfer function sent by a client.
+pub const MAX_TF_POINTS: usize = 256;
+
+/// A view request.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViewReq {
+    /// Client's id for the request (echoed in the frame header; used to measure latency).
+    #[serde(default)]
+    pub id: u64,
+    /// Degrees about the superior axis.
+    #[serde(default)]
+    pub azimuth: f64,
+    /// Degrees, positive looks down.
+    #[serde(default)]
+    pub elevation: f64,
+    /// Degrees about the view direction.
+    #[serde(default)]
+    pub roll: f64,
+    /// Pixels per voxel; `None` fits the volume.
+    #[serde(default)]
+    pub zoom: Option<f64>,
+    /// Pan in pixels of the full-size image (x right, y down).
+    #[serde(default)]
+    pub pan: [f64; 2],
+    /// Full image width, pixels.
+    pub width: usize,
+    /// Full image height, pixels.
+    pub height: usize,
+    /// The user is interacting: render fewer rays (and a larger step), encode as JPEG.
+    #[serde(default)]
+    pub interactive: bool,
+}
+
+/// Render settings that need a re-classification when they change.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// Blinn–Phong shading.
+    pub shading: bool,
+    /// `central`, `sobel` or `neumann`.
+    pub gradient: Gradient,
+    /// Object sample distance, voxels.
+    pub step: f32,
+    /// Post- or pre-classification.
+    pub classification: Classification,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            shading: true,
+            gradient: Gradient::Neumann,
+            step: 0.5,
+            classification: Classification::Post,
+        }
+    }
+}
+
+/// Gradient filter names on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Gradient {
+    /// Central differences.
+    Central,
+    /// Sobel.
+    Sobel,
+    /// Neumann 4D linear regression.
+    Neumann,
+}
+
+/// Classification order on the wire.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Classification {
+    /// Interpolate, then classify.
+    Post,
+    /// Classify, then interpolate.
+    Pre,
+}
+
+/// What the page sends.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ClientMsg {
+    /// Render this view (latest wins).
+    View(ViewReq),
+    /// Use this transfer function.
+    Tf {
+        /// The transfer function.
+        tf: TransferFunction,
+    },
+    /// Use these settings.
+    Settings(Settings),
+    /// List a folder under the root (`""` = the root itself).
+    List {
+        /// Folder relative to the root, `/`-separated.
+        #[serde(default)]
+        dir: String,
+    },
+    /// Open a scan under the root (relative path), or `:demo` for the built-in phantom.
+    Open {
+        /// Path relative to the root, `/`-separated.
+        path: String,
+    },
+}
+
+/// A client message that is not acceptable.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ProtocolError {
+    /// Not JSON, or not one of the messages.
+    #[error("malformed message: {0}")]
+    Malformed(String),
+    /// Over [`MAX_MESSAGE_BYTES`].
+    #[error("message of {bytes} bytes is over the limit of {limit} bytes")]
+    TooLarge {
+        /// Size received.
+        bytes: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// A field out of range.
+    #[error("field `{field}`: {why}")]
+    Field {
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        why: String,
+    },
+}
+
+fn field(field: &'static str, why: impl Into<String>) -> ProtocolError {
+    ProtocolError::Field {
+        field,
+        why: why.into(),
+    }
+}
+
+impl ClientMsg {
+    /// Parses and validates one text message.
+    pub fn parse(text: &str) -> Result<Self, ProtocolError> {
+        if text.len() > MAX_MESSAGE_BYTES {
+            return Err(ProtocolError::TooLarge {
+                bytes: text.len(),
+                limit: MAX_MESSAGE_BYTES,
+            });
+        }
+        let m: ClientMsg =
+            serde_json::from_str(text).map_err(|e| ProtocolError::Malformed(e.to_string()))?;
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), ProtocolError> {
+        match self {
+            ClientMsg::View(v) => {
+                for (name, a) in [
+                    ("azimuth", v.azimuth),
+                    ("elevation", v.elevation),
+                    ("roll", v.roll),
+                ] {
+                    if !a.is_finite() || a.abs() > 1e6 {
+                        return Err(field(name, format!("{a} is not a finite angle")));
+                    }
+                }
+                if let Some(z) = v.zoom {
+                    if !(z.is_finite() && z > 0.0 && z <= 1000.0) {
+                        return Err(field("zoom", format!("{z} is not in (0, 1000]")));
+                    }
+                }
+                if v.pan.iter().any(|p| !p.is_finite() || p.abs() > 1e6) {
+                    return Err(field("pan", "not finite"));
+                }
+                for (name, e) in [("width", v.width), ("height", v.height)] {
+                    if !(1..=MAX_EDGE).contains(&e) {
+                        return Err(field(name, format!("{e} is not in 1..={MAX_EDGE}")));
+                    }
+                }
+            }
+            ClientMsg::Tf { tf } => {
+                if tf.opacity.len() > MAX_TF_POINTS || tf.color.len() > MAX_TF_POINTS {
+                    return Err(field("tf", format!("more than {MAX_TF_POINTS} points")));
+                }
+                tf.validate().map_err(|e| field("tf", e.to_string()))?;
+            }
+            ClientMsg::Settings(s) => {
+                if !(s.step.is_finite() && (0.05..=8.0).contains(&s.step)) {
+                    return Err(field(
+                        "step",
+                        format!("{} is not in [0.05, 8] voxels", s.step),
+                    ));
+                }
+            }
+            ClientMsg::List { dir } => check_rel("dir", dir)?,
+            ClientMsg::Open { path } => check_rel("path", path)?,
+        }
+        Ok(())
+    }
+}
+
+fn check_rel(name: &'static str, p: &str) -> Result<(), ProtocolError> {
+    if p.len() > 4096 || p.contains('\0') {
+        return Err(field(name, "not a usable path"));
+    }
+    Ok(())
+}
+
+/// The volume as the page shows it.
+#[derive(Clone, Debug, Serialize)]
+pub struct VolumeInfo {
+    /// What was opened (`demo` or the path relative to the root).
+    pub name: String,
+    /// Format of the file.
+    pub format: String,
+    /// Voxels per axis.
+    pub dims: [usize; 3],
+    /// mm.
+    pub spacing: [f64; 3],
+    /// `CT`, `MR`, ...
+    pub modality: Option<String>,
+    /// Series description.
+    pub description: Option<String>,
+    /// Smallest and largest data value (HU for CT).
+    pub value_range: [f64; 2],
+    /// Bytes of the bricked voxels.
+    pub bytes: u64,
+}
+
+/// The volume's histogram in data units.
+#[derive(Clone, Debug, Serialize)]
+pub struct Histogram {
+    /// Data value of the left edge of bin 0.
+    pub lo: f64,
+    /// Data value of the right edge of the last bin.
+    pub hi: f64,
+    /// Voxels per bin.
+    pub counts: Vec<u64>,
+}
+
+/// An entry of a folder listing.
+#[derive(Clone, Debug, Serialize)]
+pub struct Entry {
+    /// File or folder name.
+    pub name: String,
+    /// Path relative to the root, `/`-separated (send it back in `open` or `list`).
+    pub path: String,
+    /// `dir` (a folder), `dicom` (a folder holding DICOM files) or `file` (a scan file).
+    pub kind: &'static str,
+}
+
+/// What the server sends as text.
+#[derive(Clone, Debug, Serialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum ServerMsg {
+    /// First message on a connection.
+    Hello {
+        /// Built-in presets by name.
+        presets: Vec<TransferFunction>,
+        /// The transfer function in use.
+        tf: TransferFunction,
+        /// The settings in use.
+        settings: Settings,
+        /// Whether `open` is available (a root was given).
+        can_open: bool,
+    },
+    /// A volume is loaded (at connection and after `open`).
+    Volume {
+        /// Its description.
+        info: VolumeInfo,
+        /// Its histogram.
+        histogram: Histogram,
+        /// The transfer function now in use (a default for the modality after an `open`).
+        tf: TransferFunction,
+    },
+    /// A folder listing.
+    Listing {
+        /// The folder, relative to the root.
+        dir: String,
+        /// Its entries: folders first, then files, by name.
+        entries: Vec<Entry>,
+    },
+    /// Loading progress.
+    Progress {
+        /// What is loading.
+        path: String,
+        /// Units done.
+        done: u64,
+        /// Units in all.
+        total: u64,
+    },
+    /// A request was refused or failed; the connection stays usable.
+    Error {
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// The header of a binary frame message.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FrameHeader {
+    /// The id of the view request it answers.
+    pub id: u64,
+    /// Encoded image width, pixels.
+    pub width: usize,
+    /// Encoded image height, pixels.
+    pub height: usize,
+    /// Full-size width the page should display it at.
+    pub display_width: usize,
+    /// Full-size height.
+    pub display_height: usize,
+    /// `jpeg` or `png`.
+    pub format: String,
+    /// Rendered with reduced rays and step.
+    pub interactive: bool,
+    /// Sample distance used, voxels.
+    pub step: f32,
+    /// Display pixels per voxel (the zoom `fit` resolved to, for the page's wheel zoom).
+    pub zoom: f64,
+    /// Milliseconds of rendering (pre-rendering included).
+    pub render_ms: f64,
+    /// Milliseconds of encoding.
+    pub encode_ms: f64,
+    /// Renderer counters of the frame.
+    pub counters: Counters,
+}
+
+impl FrameHeader {
+    /// Packs the header and the image into one binary message.
+    pub fn pack(&self, image: &[u8]) -> Vec<u8> {
+        let head = serde_json::to_vec(self).expect("header serializes");
+        let mut out = Vec::with_capacity(4 + head.len() + image.len());
+        out.extend_from_slice(&(head.len() as u32).to_le_bytes());
+        out.extend_from_slice(&head);
+        out.extend_from_slice(image);
+        out
+    }
+
+    /// Splits a binary message into its header and image (the inverse of [`FrameHeader::pack`]).
+    pub fn unpack(msg: &[u8]) -> Option<(FrameHeader, &[u8])> {
+        let n = u32::from_le_bytes(msg.get(..4)?.try_into().ok()?) as usize;
+        let head = msg.get(4..4usize.checked_add(n)?)?;
+        let h = serde_json::from_slice(head).ok()?;
+        Some((h, &msg[4 + n..]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn malformed_messages_are_errors() {
+        for bad in [
+            "",
+            "{",
+            "null",
+            "[]",
+            r#"{"type":"nope"}"#,
+            r#"{"type":"view"}"#,
+            r#"{"type":"view","width":0,"height":10}"#,
+            r#"{"type":"view","width":100000,"height":10}"#,
+            r#"{"type":"view","width":10,"height":10,"zoom":-1}"#,
+            r#"{"type":"view","width":10,"height":10,"azimuth":1e400}"#,
+            r#"{"type":"view","width":10,"height":10,"extra":1}"#,
+            r#"{"type":"settings","step":0}"#,
+            r#"{"type":"tf","tf":{"opacity":[],"color":[]}}"#,
+            r#"{"type":"tf","tf":{"opacity":[[1,2]],"color":[[0,1,1,1]]}}"#,
+            r#"{"type":"open"}"#,
+            r#"{"type":"open","path":"a\u0000b"}"#,
+        ] {
+            assert!(ClientMsg::parse(bad).is_err(), "accepted {bad}");
+        }
+        let big = format!(
+            r#"{{"type":"list","dir":"{}"}}"#,
+            "a".repeat(MAX_MESSAGE_BYTES)
+        );
+        assert!(matches!(
+            ClientMsg::parse(&big),
+            Err(ProtocolError::TooLarge { .. })
+        ));
+    }
+
+    #[test]
+    fn good_messages_parse() {
+        let m = ClientMsg::parse(
+            r#"{"type":"view","id":3,"azimuth":30,"width":512,"height":400,"interactive":true}"#,
+        )
+        .unwrap();
+        let ClientMsg::View(v) = m else { panic!() };
+        assert_eq!(
+            (v.id, v.width, v.height, v.interactive),
+            (3, 512, 400, true)
+        );
+        let tf = TransferFunction::preset("ct-bone").unwrap();
+        let text = format!(r#"{{"type":"tf","tf":{}}}"#, tf.to_json());
+        assert!(matches!(ClientMsg::parse(&text), Ok(ClientMsg::Tf { .. })));
+        assert!(ClientMsg::parse(r#"{"type":"settings","gradient":"sobel","step":1}"#).is_ok());
+    }
+
+    #[test]
+    fn frame_header_round_trips() {
+        let h = FrameHeader {
+            id: 7,
+            width: 2,
+            height: 3,
+            display_width: 4,
+            display_height: 6,
+            format: "png".into(),
+            interactive: false,
+            step: 0.5,
+            zoom: 1.0,
+            render_ms: 1.0,
+            encode_ms: 2.0,
+            counters: Counters::default(),
+        };
+        let m = h.pack(b"abc");
+        let (h2, img) = FrameHeader::unpack(&m).unwrap();
+        assert_eq!((h2.id, h2.width, img), (7, 2, &b"abc"[..]));
+        assert!(FrameHeader::unpack(&m[..3]).is_none());
+        assert!(FrameHeader::unpack(&[255, 255, 255, 255, 0]).is_none());
+    }
+}

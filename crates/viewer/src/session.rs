@@ -1,0 +1,436 @@
+//! One WebSocket connection: a reader that validates messages, a writer, and a render loop in which the
+//! newest view always wins.
+//!
+//! # Invariants
+//! - At most one render per connection is in flight; requests that arrive meanwhile overwrite one
+//!   pending slot, so the server never queues frames behind the user.
+//! - Frames go through a bounded channel to the writer: a slow client slows its own render loop, never
+//!   the server's memory.
+//! - Rendering runs on blocking threads (and the rayon pool), never on the async runtime's workers.
+
+use crate::image;
+use crate::protocol::{
+    Classification, ClientMsg, FrameHeader, Gradient, ServerMsg, Settings, ViewReq,
+};
+use crate::{AppState, Loaded};
+use axum::extract::ws::{Message, WebSocket};
+use brickcast_accel::ClassifyMode;
+use brickcast_render::{Camera, GradientFilter, RenderOptions, Renderer, TransferFunction, Zoom};
+use futures_util::{SinkExt, StreamExt};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, Notify};
+
+/// Render time aimed at for a frame while the user interacts, seconds.
+pub const INTERACTIVE_TARGET_S: f64 = 0.040;
+/// Smallest fraction of the image edge rendered while interacting.
+pub const MIN_INTERACTIVE_SCALE: f64 = 0.25;
+/// Largest step used while interacting, voxels.
+pub const MAX_INTERACTIVE_STEP: f32 = 2.0;
+/// Messages a client may send per second on average.
+pub const RATE_PER_S: f64 = 120.0;
+/// Burst of messages allowed above the average.
+pub const RATE_BURST: f64 = 240.0;
+
+#[derive(Default)]
+struct Pending {
+    view: Option<ViewReq>,
+    tf: Option<TransferFunction>,
+    settings: Option<Settings>,
+    open: Option<String>,
+    closed: bool,
+}
+
+impl Pending {
+    fn any(&self) -> bool {
+        self.view.is_some() || self.tf.is_some() || self.settings.is_some() || self.open.is_some()
+    }
+}
+
+struct Shared {
+    pending: Mutex<Pending>,
+    notify: Notify,
+}
+
+/// Token bucket over incoming messages.
+struct Rate {
+    tokens: f64,
+    last: Instant,
+}
+
+impl Rate {
+    fn allow(&mut self) -> bool {
+        let now = Instant::now();
+        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * RATE_PER_S)
+            .min(RATE_BURST);
+        self.last = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+fn text(m: &ServerMsg) -> Message {
+    Message::Text(
+        serde_json::to_string(m)
+            .expect("server messages serialize")
+            .into(),
+    )
+}
+
+fn error(message: impl Into<String>) -> Message {
+    text(&ServerMsg::Error {
+        message: message.into(),
+    })
+}
+
+/// Serves one connection until the client goes away.
+pub async fn run(socket: WebSocket, state: Arc<AppState>) {
+    let (mut sink, mut stream) = socket.split();
+    let (tx, mut rx) = mpsc::channel::<Message>(4);
+    let writer = tokio::spawn(async move {
+        while let Some(m) = rx.recv().await {
+            if sink.send(m).await.is_err() {
+                break;
+            }
+        }
+        let _ = sink.close().await;
+    });
+    let shared = Arc::new(Shared {
+        pending: Mutex::new(Pending::default()),
+        notify: Notify::new(),
+    });
+    let render = tokio::spawn(render_loop(state.clone(), shared.clone(), tx.clone()));
+    let mut rate = Rate {
+        tokens: RATE_BURST,
+        last: Instant::now(),
+    };
+    let mut last_rate_error = Instant::now() - Duration::from_secs(10);
+    while let Some(msg) = stream.next().await {
+        let Ok(msg) = msg else { break };
+        let body = match msg {
+            Message::Text(t) => t,
+            Message::Binary(_) => {
+                let _ = tx.send(error("binary messages are not accepted")).await;
+                continue;
+            }
+            Message::Close(_) => break,
+            _ => continue,
+        };
+        if !rate.allow() {
+            // One error reply per second at most; the message itself is dropped.
+            if last_rate_error.elapsed() >= Duration::from_secs(1) {
+                last_rate_error = Instant::now();
+                let _ = tx
+                    .send(error(format!(
+                        "too many messages: over {RATE_PER_S} per second"
+                    )))
+                    .await;
+            }
+            continue;
+        }
+        let m = match ClientMsg::parse(body.as_str()) {
+            Ok(m) => m,
+            Err(e) => {
+                let _ = tx.send(error(e.to_string())).await;
+                continue;
+            }
+        };
+        match m {
+            ClientMsg::List { dir } => {
+                let st = state.clone();
+                let reply = tokio::task::spawn_blocking(move || match &st.root {
+                    None => error(crate::root::RootError::NoRoot.to_string()),
+                    Some(root) => match root.list(&dir) {
+                        Ok(entries) => text(&ServerMsg::Listing { dir, entries }),
+                        Err(e) => error(e.to_string()),
+                    },
+                })
+                .await
+                .unwrap_or_else(|_| error("listing failed"));
+                let _ = tx.send(reply).await;
+            }
+            other => {
+                let mut p = shared.pending.lock().expect("pending");
+                match other {
+                    ClientMsg::View(v) => p.view = Some(v),
+                    ClientMsg::Tf { tf } => p.tf = Some(tf),
+                    ClientMsg::Settings(s) => p.settings = Some(s),
+                    ClientMsg::Open { path } => p.open = Some(path),
+                    ClientMsg::List { .. } => unreachable!("handled above"),
+                }
+                drop(p);
+                shared.notify.notify_one();
+            }
+        }
+    }
+    shared.pending.lock().expect("pending").closed = true;
+    shared.notify.notify_one();
+    drop(tx);
+    // The render loop ends after the frame in flight (if any); the writer when every sender is gone.
+    let _ = render.await;
+    let _ = writer.await;
+}
+
+/// The default transfer function for a scan: `mr-default` for MR and other non-negative data, else `ct-bone`.
+pub fn default_tf(loaded: &Loaded) -> TransferFunction {
+    let mr = loaded.info.modality.as_deref() == Some("MR")
+        || (loaded.info.modality.as_deref() != Some("CT") && loaded.info.value_range[0] >= 0.0);
+    TransferFunction::preset(if mr { "mr-default" } else { "ct-bone" }).expect("preset exists")
+}
+
+struct RenderState {
+    loaded: Arc<Loaded>,
+    renderer: Renderer,
+    tf: TransferFunction,
+    tf_version: u64,
+    settings: Settings,
+    /// (tf_version, step, classification) of the last prepare.
+    prepared: Option<(u64, f32, Classification)>,
+    /// Seconds per pixel of the last interactive frame.
+    interactive_cost: Option<f64>,
+}
+
+fn mode(c: Classification) -> ClassifyMode {
+    match c {
+        Classification::Post => ClassifyMode::Post,
+        Classification::Pre => ClassifyMode::Pre,
+    }
+}
+
+fn filter(g: Gradient) -> GradientFilter {
+    match g {
+        Gradient::Central => GradientFilter::Central,
+        Gradient::Sobel => GradientFilter::Sobel,
+        Gradient::Neumann => GradientFilter::Neumann,
+    }
+}
+
+/// The image edge fraction and step of a frame.
+fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
+    if !v.interactive {
+        return (1.0, rs.settings.step);
+    }
+    let step = (rs.settings.step * 2.0)
+        .min(MAX_INTERACTIVE_STEP)
+        .max(rs.settings.step);
+    let full = (v.width * v.height) as f64;
+    let scale = match rs.interactive_cost {
+        // Pixels scale with the square of the edge.
+        Some(c) if c > 0.0 => (INTERACTIVE_TARGET_S / (c * full)).sqrt(),
+        _ => 0.5,
+    };
+    // Eighths of the edge, so that the page sees few distinct sizes.
+    let scale = ((scale * 8.0).floor() / 8.0).clamp(MIN_INTERACTIVE_SCALE, 1.0);
+    (scale, step)
+}
+
+/// Renders and encodes one frame (on a blocking thread).
+fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Vec<u8> {
+    let t = Instant::now();
+    let (scale, step) = frame_plan(rs, v);
+    let want = (rs.tf_version, step, rs.settings.classification);
+    if rs.prepared != Some(want) {
+        rs.renderer
+            .prepare(&rs.tf, step, mode(rs.settings.classification));
+        rs.prepared = Some(want);
+    }
+    let w = ((v.width as f64 * scale).round() as usize).max(1);
+    let h = ((v.height as f64 * scale).round() as usize).max(1);
+    let camera = Camera {
+        width: w,
+        height: h,
+        azimuth: v.azimuth,
+        elevation: v.elevation,
+        roll: v.roll,
+        zoom: match v.zoom {
+            Some(z) => Zoom::Factor(z * w as f64 / v.width as f64),
+            None => Zoom::Fit,
+        },
+        pan: [
+            v.pan[0] * w as f64 / v.width as f64,
+            v.pan[1] * h as f64 / v.height as f64,
+        ],
+    };
+    let opts = RenderOptions {
+        gradient: filter(rs.settings.gradient),
+        shading: rs.settings.shading,
+        ..Default::default()
+    };
+    let frame = rs.renderer.render(&camera, &opts);
+    let render_s = t.elapsed().as_secs_f64();
+    if v.interactive {
+        rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w * h) as f64);
+    }
+    let te = Instant::now();
+    let rgb = image::rgb8(&frame.image);
+    let (bytes, format) = if v.interactive {
+        (image::jpeg(&rgb, w, h), "jpeg")
+    } else {
+        (image::png(&rgb, w, h), "png")
+    };
+    let header = FrameHeader {
+        id: v.id,
+        width: w,
+        height: h,
+        display_width: v.width,
+        display_height: v.height,
+        format: format.into(),
+        interactive: v.interactive,
+        step,
+        zoom: frame.zoom * v.width as f64 / w as f64,
+        render_ms: render_s * 1e3,
+        encode_ms: te.elapsed().as_secs_f64() * 1e3,
+        counters: frame.counters,
+    };
+    header.pack(&bytes)
+}
+
+fn volume_msg(rs: &RenderState) -> Message {
+    text(&ServerMsg::Volume {
+        info: rs.loaded.info.clone(),
+        histogram: rs.loaded.histogram.clone(),
+        tf: rs.tf.clone(),
+    })
+}
+
+async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender<Message>) {
+    let loaded = state.initial.clone();
+    let tf = default_tf(&loaded);
+    let hello = ServerMsg::Hello {
+        presets: brickcast_render::tf::PRESETS
+            .iter()
+            .map(|p| TransferFunction::preset(p).expect("preset exists"))
+            .collect(),
+        tf: tf.clone(),
+        settings: Settings::default(),
+        can_open: state.root.is_some(),
+    };
+    if tx.send(text(&hello)).await.is_err() {
+        return;
+    }
+    let vol = loaded.volume.clone();
+    let Ok(renderer) = tokio::task::spawn_blocking(move || Renderer::new(vol)).await else {
+        return;
+    };
+    let mut rs = RenderState {
+        loaded,
+        renderer,
+        tf,
+        tf_version: 0,
+        settings: Settings::default(),
+        prepared: None,
+        interactive_cost: None,
+    };
+    if tx.send(volume_msg(&rs)).await.is_err() {
+        return;
+    }
+    loop {
+        // Wait for work; whatever arrived meanwhile is taken at once (latest wins).
+        let p = loop {
+            {
+                let mut p = shared.pending.lock().expect("pending");
+                if p.closed {
+                    return;
+                }
+                if p.any() {
+                    break std::mem::take(&mut *p);
+                }
+            }
+            shared.notify.notified().await;
+        };
+        if let Some(path) = p.open {
+            match open(&state, &path, &tx).await {
+                Ok(loaded) => {
+                    let vol = loaded.volume.clone();
+                    let Ok(renderer) =
+                        tokio::task::spawn_blocking(move || Renderer::new(vol)).await
+                    else {
+                        return;
+                    };
+                    rs.tf = default_tf(&loaded);
+                    rs.tf_version += 1;
+                    rs.loaded = loaded;
+                    rs.renderer = renderer;
+                    rs.prepared = None;
+                    rs.interactive_cost = None;
+                    if tx.send(volume_msg(&rs)).await.is_err() {
+                        return;
+                    }
+                }
+                Err(e) => {
+                    if tx.send(error(e)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+        if let Some(tf) = p.tf {
+            rs.tf = tf;
+            rs.tf_version += 1;
+        }
+        if let Some(s) = p.settings {
+            if s.step != rs.settings.step {
+                rs.interactive_cost = None;
+            }
+            rs.settings = s;
+        }
+        let Some(view) = p.view else { continue };
+        let (back, packed) = tokio::task::spawn_blocking(move || {
+            let packed = render_frame(&mut rs, &view);
+            (rs, packed)
+        })
+        .await
+        .unwrap_or_else(|e| std::panic::resume_unwind(e.into_panic()));
+        rs = back;
+        if tx.send(Message::Binary(packed.into())).await.is_err() {
+            return;
+        }
+    }
+}
+
+/// Loads a scan under the root (or the phantom for `:demo`), sending progress; shares loaded volumes
+/// between connections.
+async fn open(
+    state: &Arc<AppState>,
+    rel: &str,
+    tx: &mpsc::Sender<Message>,
+) -> Result<Arc<Loaded>, String> {
+    let (input, name) = if rel == ":demo" {
+        ("demo".to_string(), "demo".to_string())
+    } else {
+        let root = state
+            .root
+            .as_ref()
+            .ok_or_else(|| crate::root::RootError::NoRoot.to_string())?;
+        let canon = root.resolve(rel).map_err(|e| e.to_string())?;
+        (canon.to_string_lossy().into_owned(), root.relative(&canon))
+    };
+    if let Some(l) = state.cached(&input) {
+        return Ok(l);
+    }
+    let st = state.clone();
+    let txp = tx.clone();
+    let shown = name.clone();
+    let last = AtomicU64::new(u64::MAX);
+    tokio::task::spawn_blocking(move || {
+        let progress = |done: u64, total: u64| {
+            // About 100 updates per load; dropped when the client is slow.
+            let pct = done.saturating_mul(100) / total.max(1);
+            if last.swap(pct, Ordering::Relaxed) != pct {
+                let _ = txp.try_send(text(&ServerMsg::Progress {
+                    path: shown.clone(),
+                    done,
+                    total,
+                }));
+            }
+        };
+        st.load(&input, &name, &progress)
+    })
+    .await
+    .map_err(|_| "loading failed".to_string())?
+}

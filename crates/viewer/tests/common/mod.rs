@@ -1,0 +1,97 @@
+//! Helpers shared by the viewer's integration tests: a server on a free loopback port and a WebSocket
+//! client that reads text and frame messages.
+#![allow(dead_code)]
+
+use brickcast_viewer::protocol::FrameHeader;
+use brickcast_viewer::{root::Root, AppState, Loaded};
+use futures_util::{SinkExt, StreamExt};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::time::Duration;
+use tokio_tungstenite::tungstenite::Message;
+
+pub type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A server over the phantom `demo:DIMS`, optionally with a root.
+pub fn server(demo: &str, root: Option<&Path>) -> SocketAddr {
+    let (vol, report) =
+        brickcast_formats::load(demo, &Default::default(), &brickcast_formats::no_progress)
+            .unwrap();
+    let state = AppState::new(
+        Loaded::new(vol, &report, demo),
+        root.map(|r| Root::new(r).unwrap()),
+        Default::default(),
+    );
+    brickcast_viewer::spawn("127.0.0.1:0".parse().unwrap(), state).unwrap()
+}
+
+pub async fn connect(addr: SocketAddr) -> Ws {
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
+        .await
+        .unwrap();
+    ws
+}
+
+pub enum In {
+    Text(serde_json::Value),
+    Frame(Box<FrameHeader>, Vec<u8>),
+    Closed,
+}
+
+/// The next message (or Closed), failing after 60 s.
+pub async fn next(ws: &mut Ws) -> In {
+    loop {
+        match tokio::time::timeout(Duration::from_secs(60), ws.next())
+            .await
+            .expect("no message within 60 s")
+        {
+            None | Some(Err(_)) => return In::Closed,
+            Some(Ok(Message::Text(t))) => return In::Text(serde_json::from_str(&t).unwrap()),
+            Some(Ok(Message::Binary(b))) => {
+                let (h, img) = FrameHeader::unpack(&b).expect("a frame message");
+                return In::Frame(Box::new(h), img.to_vec());
+            }
+            Some(Ok(Message::Close(_))) => return In::Closed,
+            Some(Ok(_)) => continue,
+        }
+    }
+}
+
+/// Reads until a text message of `ty` (frames and other texts before it are returned too).
+pub async fn until_text(ws: &mut Ws, ty: &str) -> (serde_json::Value, Vec<In>) {
+    let mut seen = Vec::new();
+    loop {
+        match next(ws).await {
+            In::Text(v) if v["type"] == ty => return (v, seen),
+            In::Closed => panic!("closed while waiting for `{ty}`"),
+            other => seen.push(other),
+        }
+    }
+}
+
+/// Reads until a frame answering `id` arrives; returns it and how many frames came in all.
+pub async fn until_frame(ws: &mut Ws, id: u64) -> (FrameHeader, Vec<u8>, usize) {
+    let mut frames = 0;
+    loop {
+        match next(ws).await {
+            In::Frame(h, img) => {
+                frames += 1;
+                if h.id == id {
+                    return (*h, img, frames);
+                }
+            }
+            In::Closed => panic!("closed while waiting for frame {id}"),
+            In::Text(v) => assert_ne!(v["type"], "error", "unexpected error {v}"),
+        }
+    }
+}
+
+pub async fn send(ws: &mut Ws, v: serde_json::Value) {
+    ws.send(Message::Text(v.to_string().into())).await.unwrap();
+}
+
+pub fn view(id: u64, azimuth: f64, size: usize, interactive: bool) -> serde_json::Value {
+    serde_json::json!({"type": "view", "id": id, "azimuth": azimuth, "width": size, "height": size,
+        "interactive": interactive})
+}
