@@ -30,8 +30,27 @@ enum Command {
     Info(InfoArgs),
     /// Reproduce the paper's experiments on a scan.
     Bench(bench::BenchArgs),
+    /// Write a scan as MetaImage (.mha) or NRRD (.nrrd) in data units, for other tools.
+    Convert(ConvertArgs),
+    /// Print a transfer function (a preset or a file) as JSON, in the documented format.
+    Tf(TfArgs),
     /// Serve an interactive viewer in the browser (loopback only unless --host says otherwise).
     View(ViewCmd),
+}
+
+#[derive(Args)]
+struct TfArgs {
+    /// A preset (ct-bone, ct-soft-tissue, ct-vessels, mr-default) or a JSON file.
+    name: String,
+}
+
+#[derive(Args)]
+struct ConvertArgs {
+    #[command(flatten)]
+    input: input::InputArgs,
+    /// Output file: .mha or .nrrd.
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -142,6 +161,13 @@ struct RenderArgs {
     /// Use the plain reference renderer (one thread, nothing skipped or cached).
     #[arg(long)]
     reference: bool,
+    /// Render a turntable instead of one view: these azimuths (degrees, comma-separated), written as
+    /// OUTPUT with `-NNN` before the extension.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    azimuths: Vec<f64>,
+    /// Print a JSON report on stdout: setup time, each frame's times and file, peak resident memory.
+    #[arg(long)]
+    json: bool,
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize), String> {
@@ -221,11 +247,14 @@ fn render(a: RenderArgs) -> Result<()> {
         bail!("--ert {} must be in (0, 1]", a.ert);
     }
     let tf = a.view.transfer_function()?;
+    let t_setup = std::time::Instant::now();
     let (vol, _) = a.input.load()?;
+    let load_s = t_setup.elapsed().as_secs_f64();
     let mut r = Renderer::new(&vol);
     r.prepare(&tf, a.view.step, a.view.mode());
+    let setup_s = t_setup.elapsed().as_secs_f64();
     let (w, h) = a.view.size;
-    let camera = Camera {
+    let mut camera = Camera {
         width: w,
         height: h,
         azimuth: a.azimuth,
@@ -248,6 +277,39 @@ fn render(a: RenderArgs) -> Result<()> {
         reference: a.reference,
         ..Default::default()
     };
+    if !a.azimuths.is_empty() || a.json {
+        let azimuths = if a.azimuths.is_empty() {
+            vec![a.azimuth]
+        } else {
+            a.azimuths.clone()
+        };
+        let mut frames = Vec::new();
+        for (i, &az) in azimuths.iter().enumerate() {
+            camera.azimuth = az;
+            let t = std::time::Instant::now();
+            let frame = r.render(&camera, &opts);
+            let frame_s = t.elapsed().as_secs_f64();
+            let path = if a.azimuths.is_empty() {
+                a.output.clone()
+            } else {
+                numbered(&a.output, i)
+            };
+            png_out::write(&path, &frame.image)?;
+            frames.push(serde_json::json!({
+                "azimuth": az, "file": path, "frame_s": frame_s,
+                "prerender_s": frame.counters.prerender_s, "render_s": frame.counters.render_s,
+                "counters": frame.counters,
+            }));
+        }
+        let report = serde_json::json!({
+            "input": a.input.input, "dims": vol.dims(), "load_s": load_s, "setup_s": setup_s,
+            "frames": frames, "peak_rss_bytes": input::peak_rss_bytes(),
+        });
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        }
+        return Ok(());
+    }
     let frame = r.render(&camera, &opts);
     png_out::write(&a.output, &frame.image)?;
     if std::env::var_os("BRICKCAST_COUNTERS").is_some() {
@@ -266,6 +328,16 @@ fn render(a: RenderArgs) -> Result<()> {
         c.samples_visible
     );
     Ok(())
+}
+
+/// `out.png` → `out-007.png`.
+fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
+    let stem = p.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default();
+    let ext = p
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    p.with_file_name(format!("{stem}-{i:03}{ext}"))
 }
 
 fn info(a: InfoArgs) -> Result<()> {
@@ -294,6 +366,19 @@ fn info(a: InfoArgs) -> Result<()> {
     } else {
         input::print_info(&out);
     }
+    Ok(())
+}
+
+fn convert(a: ConvertArgs) -> Result<()> {
+    let (vol, _) = a.input.load()?;
+    let t = std::time::Instant::now();
+    let ty = brickcast_formats::write(&vol, &a.output)?;
+    eprintln!(
+        "wrote {} ({:?} voxels as {ty:?}, {:.2} s)",
+        a.output.display(),
+        vol.dims(),
+        t.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
@@ -333,6 +418,18 @@ fn main() -> ExitCode {
         Command::Info(a) => info(a),
         Command::Bench(a) => bench::run(a),
         Command::View(a) => view(a),
+        Command::Convert(a) => convert(a),
+        Command::Tf(a) => {
+            let v = ViewArgs {
+                size: (1, 1),
+                tf: a.name,
+                step: 1.0,
+                gradient: GradArg::Neumann,
+                no_shading: false,
+                classification: ClassArg::Post,
+            };
+            v.transfer_function().map(|tf| println!("{}", tf.to_json()))
+        }
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,10 +16,12 @@ mod nrrd;
 pub mod phantom;
 mod raw;
 mod util;
+mod write;
 
 use brickcast_volume::Volume;
 pub use convert::SampleType;
 pub use error::FormatError;
+pub use write::{write, write_type, WriteType};
 use std::path::{Path, PathBuf};
 
 /// Default allocation limit for one volume's storage, in bytes (16 GiB).
