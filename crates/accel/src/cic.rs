@@ -64,6 +64,25 @@ impl Cic {
         }
     }
 
+    /// The bits of brick `b` (None when the brick is invisible under the current classification), for loops
+    /// that test many cells of one brick.
+    #[inline(always)]
+    pub fn brick_bits(&self, b: usize) -> Option<&[AtomicU32]> {
+        self.bricks[b].as_deref()
+    }
+
+    /// True when cell `cell` of a brick's bits (from [`Cic::brick_bits`]) is marked.
+    #[inline(always)]
+    pub fn bit(bits: &[AtomicU32], cell: usize) -> bool {
+        (bits[cell >> 5].load(Ordering::Relaxed) >> (cell & 31)) & 1 != 0
+    }
+
+    /// Marks cell `cell` of a brick's bits (from [`Cic::brick_bits`]) invisible.
+    #[inline(always)]
+    pub fn set_bit(bits: &[AtomicU32], cell: usize) {
+        bits[cell >> 5].fetch_or(1 << (cell & 31), Ordering::Relaxed);
+    }
+
     /// True when cell `cell` (brick-local linear index, x fastest) of brick `b` is known invisible.
     #[inline(always)]
     pub fn is_invisible(&self, b: usize, cell: usize) -> bool {

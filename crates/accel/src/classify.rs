@@ -97,6 +97,33 @@ pub enum NodeState {
     Mixed = 2,
 }
 
+/// One brick's classification, copied out of [`Classification`] (66 bytes).
+#[derive(Clone, Copy, Debug)]
+pub struct BrickNodes {
+    /// Level-2 bits: node `n` is bit `n & 63` of word `n >> 6`.
+    pub l2: [u64; 8],
+    /// Level-0 states, 2 bits per node.
+    pub l0: u16,
+}
+
+impl BrickNodes {
+    /// True when level-2 node `n` (0..512) may hold visible data.
+    #[inline(always)]
+    pub fn node_visible(&self, n: usize) -> bool {
+        (self.l2[n >> 6 & 7] >> (n & 63)) & 1 != 0
+    }
+    /// True when level-0 node `i` (0..8) is transparent.
+    #[inline(always)]
+    pub fn level0_transparent(&self, i: usize) -> bool {
+        (self.l0 >> (2 * (i & 7))) & 3 == NodeState::Transparent as u16
+    }
+    /// True when level-1 node `n` (0..64) is transparent (its byte of level-2 bits is 0).
+    #[inline(always)]
+    pub fn level1_transparent(&self, n: usize) -> bool {
+        (self.l2[n >> 3 & 7] >> ((n & 7) * 8)) as u8 == 0
+    }
+}
+
 /// Per-TF classification of every brick's octree.
 ///
 /// # Invariants
@@ -174,6 +201,14 @@ impl Classification {
     #[inline]
     pub fn level1_byte(&self, b: usize, n: usize) -> u8 {
         (self.l2[b][n >> 3] >> ((n & 7) * 8)) as u8
+    }
+    /// Brick `b`'s level-2 bits and level-0 states, for loops that test many nodes of one brick.
+    #[inline(always)]
+    pub fn brick_nodes(&self, b: usize) -> BrickNodes {
+        BrickNodes {
+            l2: self.l2[b],
+            l0: self.l0[b],
+        }
     }
     /// True when level-2 node `n` of brick `b` may hold visible data.
     #[inline(always)]

@@ -23,7 +23,7 @@ pub mod projection;
 mod stats;
 
 pub use cic::Cic;
-pub use classify::{Classification, ClassifyMode, NodeState, OpacityTable};
+pub use classify::{BrickNodes, Classification, ClassifyMode, NodeState, OpacityTable};
 pub use stats::{node_index, BrickStats, LEVEL_NODES, NODES_PER_BRICK, QBH_BINS};
 
 /// Bytes of every volume-proportional acceleration structure, as counted by the structures themselves.

@@ -332,7 +332,10 @@ fn render(a: RenderArgs) -> Result<()> {
 
 /// `out.png` → `out-007.png`.
 fn numbered(p: &std::path::Path, i: usize) -> PathBuf {
-    let stem = p.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default();
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy())
+        .unwrap_or_default();
     let ext = p
         .extension()
         .map(|e| format!(".{}", e.to_string_lossy()))

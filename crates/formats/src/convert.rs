@@ -230,10 +230,45 @@ pub(crate) fn volume_from_stream<R: std::io::Read>(
     let mut b = BrickedVolumeBuilder::new(dims, opts.limit_bytes)
         .map_err(|e| FormatError::volume(path, e))?;
     let mut r = open()?;
+    // Narrow integers with a whole-number shift convert exactly in integer arithmetic (the same values as
+    // `plan.store`), without a per-voxel type dispatch and float round trip.
+    let shift = (plan.scale == 1.0 && plan.offset.fract() == 0.0).then_some(plan.offset as i32);
     b.fill_slices_in_order(|w| {
         r.read_exact(&mut buf).map_err(|e| truncated(w.z, e))?;
-        for (i, v) in w.values.iter_mut().enumerate() {
-            *v = plan.store(sample.get(&buf, i, big_endian));
+        let rd2 = |c: &[u8]| {
+            let a = [c[0], c[1]];
+            if big_endian {
+                u16::from_be_bytes(a)
+            } else {
+                u16::from_le_bytes(a)
+            }
+        };
+        match (sample, shift) {
+            (SampleType::U8, Some(o)) => {
+                for (v, &x) in w.values.iter_mut().zip(&buf) {
+                    *v = (x as i32 - o) as u16;
+                }
+            }
+            (SampleType::I8, Some(o)) => {
+                for (v, &x) in w.values.iter_mut().zip(&buf) {
+                    *v = (x as i8 as i32 - o) as u16;
+                }
+            }
+            (SampleType::U16, Some(o)) => {
+                for (v, c) in w.values.iter_mut().zip(buf.chunks_exact(2)) {
+                    *v = (rd2(c) as i32 - o) as u16;
+                }
+            }
+            (SampleType::I16, Some(o)) => {
+                for (v, c) in w.values.iter_mut().zip(buf.chunks_exact(2)) {
+                    *v = (rd2(c) as i16 as i32 - o) as u16;
+                }
+            }
+            _ => {
+                for (i, v) in w.values.iter_mut().enumerate() {
+                    *v = plan.store(sample.get(&buf, i, big_endian));
+                }
+            }
         }
         Ok(())
     })?;

@@ -21,8 +21,8 @@ mod write;
 use brickcast_volume::Volume;
 pub use convert::SampleType;
 pub use error::FormatError;
-pub use write::{write, write_type, WriteType};
 use std::path::{Path, PathBuf};
+pub use write::{write, write_type, WriteType};
 
 /// Default allocation limit for one volume's storage, in bytes (16 GiB).
 pub const DEFAULT_LIMIT_BYTES: u64 = 16 << 30;

@@ -69,7 +69,10 @@ fn write_voxels(volume: &Volume, ty: WriteType, w: &mut impl Write) -> std::io::
 }
 
 fn nums(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(" ")
+    v.iter()
+        .map(|x| format!("{x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Writes `volume` to `path` as MetaImage (`.mha`/`.mhd` names both give one `.mha`-style file) or NRRD

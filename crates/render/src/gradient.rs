@@ -33,6 +33,57 @@ const INV_SQRT3: f32 = 0.577_350_26;
 /// Σ w·d_x² over the 18 neighbours with d_x ≠ 0 for w = 1/|d|: 2·1 + 8/√2 + 8/√3.
 const NEUMANN_NORM: f32 = 2.0 + 8.0 * INV_SQRT2 + 8.0 * INV_SQRT3;
 
+/// Strides of the bricked storage inside one brick (x fastest): the offsets of a voxel's neighbours.
+const SY: usize = 32;
+const SZ: usize = 32 * 32;
+
+/// Whether grid point `(x, y, z)` has its whole 3³ neighbourhood inside one brick and inside the volume, so
+/// that neighbours lie at the constant strides `±1, ±32, ±1024` from it (the addressing would give the same
+/// indices: it only differs where it clamps or crosses a brick face).
+#[inline(always)]
+fn interior(dims: [i32; 3], x: i32, y: i32, z: i32) -> bool {
+    let inner = |c: i32, n: i32| ((c & 31) - 1) as u32 <= 29 && c + 1 < n;
+    inner(x, dims[0]) && inner(y, dims[1]) && inner(z, dims[2])
+}
+
+/// [`gradient_at`] for a volume of `dims` voxels: the same values, read at constant strides where the
+/// neighbourhood lies inside one brick (most grid points), through the addressing elsewhere.
+#[inline(always)]
+pub fn gradient_at_dims(
+    data: &[u16],
+    addr: &Addressing,
+    dims: [i32; 3],
+    filter: GradientFilter,
+    x: i32,
+    y: i32,
+    z: i32,
+) -> [f32; 3] {
+    if !interior(dims, x, y, z) {
+        return gradient_at(data, addr, filter, x, y, z);
+    }
+    let c = addr.index(x, y, z);
+    if filter == GradientFilter::Central {
+        let w = &data[c - SZ..=c + SZ];
+        let f = |o: usize| w[o] as f32;
+        return [
+            (f(SZ + 1) - f(SZ - 1)) * 0.5,
+            (f(SZ + SY) - f(SZ - SY)) * 0.5,
+            (f(2 * SZ) - f(0)) * 0.5,
+        ];
+    }
+    // One bounds check for the whole neighbourhood, then constant offsets.
+    let w = &data[c - SZ - SY - 1..=c + SZ + SY + 1];
+    let mut n = [[[0f32; 3]; 3]; 3];
+    for (k, plane) in n.iter_mut().enumerate() {
+        for (j, row) in plane.iter_mut().enumerate() {
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = w[k * SZ + j * SY + i] as f32;
+            }
+        }
+    }
+    combine27(&n, filter)
+}
+
 /// The gradient (in stored units per voxel, voxel-index axes) at grid point `(x, y, z)`, each coordinate in
 /// `0 ..= n` (the addressing clamps the stencil to the volume).
 #[inline]
@@ -77,6 +128,12 @@ pub fn gradient_at(
             }
         }
     }
+    combine27(&n, filter)
+}
+
+/// Sobel or Neumann from the 3³ neighbourhood `n[dz][dy][dx]` (offsets −1, 0, +1).
+#[inline(always)]
+fn combine27(n: &[[[f32; 3]; 3]; 3], filter: GradientFilter) -> [f32; 3] {
     // Central differences along each axis over the 3×3 cross-section: d[a][b] at the other two offsets a, b.
     let mut dx = [[0f32; 3]; 3];
     let mut dy = [[0f32; 3]; 3];
@@ -110,6 +167,36 @@ pub fn gradient_at(
 mod tests {
     use super::*;
     use brickcast_testing::volume_from_fn;
+
+    #[test]
+    fn strided_gradients_equal_addressed_ones() {
+        // Odd sizes: partial bricks, where the addressing clamps inside a brick's padding.
+        let dims = [45usize, 37, 66];
+        let v = volume_from_fn(dims, |x, y, z| {
+            (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
+        });
+        let addr = Addressing::new(v.bricks());
+        let d = dims.map(|n| n as i32);
+        for f in [
+            GradientFilter::Central,
+            GradientFilter::Sobel,
+            GradientFilter::Neumann,
+        ] {
+            for z in 0..=d[2] {
+                for y in 0..=d[1] {
+                    for x in 0..=d[0] {
+                        let a = gradient_at(v.bricks().data(), &addr, f, x, y, z);
+                        let b = gradient_at_dims(v.bricks().data(), &addr, d, f, x, y, z);
+                        assert_eq!(
+                            a.map(f32::to_bits),
+                            b.map(f32::to_bits),
+                            "{f:?} {x} {y} {z}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn filters_are_exact_on_linear_fields() {

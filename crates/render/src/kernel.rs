@@ -2,7 +2,7 @@
 //! the fixed lattice, trilinear resampling, classification, shading and compositing. Both renderers call these
 //! same functions in the same order for every sample they do not skip, which is what makes their images equal.
 
-use crate::gradient::{gradient_at, GradientFilter};
+use crate::gradient::{gradient_at_dims, GradientFilter};
 use crate::tf::Lut;
 use brickcast_accel::ClassifyMode;
 use brickcast_volume::Addressing;
@@ -52,6 +52,8 @@ pub(crate) struct Kernel<'a> {
     pub dir: [f32; 3],
     /// `1 / dir` per axis (skips only: never used for a sample position).
     pub inv_dir: [f32; 3],
+    /// `1e30` (voxels) on axes the ray runs parallel to, else 0: added to that axis' exit distance.
+    pub no_exit: [f32; 3],
     /// 1 where `dir` is positive, else 0: which face of a box the ray leaves by.
     pub far: [f32; 3],
     /// `1 / step`.
@@ -128,6 +130,13 @@ impl Kernel<'_> {
     #[inline(always)]
     pub fn corners(&self, c: [i32; 3]) -> [u16; 8] {
         let a = self.addr;
+        // Inside one brick and the volume: the corners lie at constant strides (the addressing agrees).
+        let inner = |c: i32, n: i32| (c & 31) <= 30 && c + 1 < n;
+        if inner(c[0], self.dims[0]) && inner(c[1], self.dims[1]) && inner(c[2], self.dims[2]) {
+            let i = a.index(c[0], c[1], c[2]);
+            let w = &self.data[i..=i + 1057];
+            return [w[0], w[1], w[32], w[33], w[1024], w[1025], w[1056], w[1057]];
+        }
         let (x, y, z) = (c[0] as usize + 1, c[1] as usize + 1, c[2] as usize + 1);
         let (x0, x1) = (a.x[x], a.x[x + 1]);
         let (y0, y1) = (a.y[y], a.y[y + 1]);
@@ -152,10 +161,20 @@ impl Kernel<'_> {
     /// Opacity and colour of a sample, or `None` when its opacity is zero (it contributes nothing).
     #[inline(always)]
     pub fn classify(&self, v: &[u16; 8], f: [f32; 3]) -> Option<(f32, [f32; 3])> {
+        self.classify_in_range(v, corner_range(v), f)
+    }
+
+    /// [`Kernel::classify`] with the corners' range `(min, max)` already known.
+    #[inline(always)]
+    pub fn classify_in_range(
+        &self,
+        v: &[u16; 8],
+        (mn, mx): (u16, u16),
+        f: [f32; 3],
+    ) -> Option<(f32, [f32; 3])> {
         let lut = self.lut;
         match lut.mode {
             ClassifyMode::Post => {
-                let (mn, mx) = corner_range(v);
                 let vf = v.map(|c| c as f32);
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
                 let s = trilerp(&vf, f).clamp(mn as f32, mx as f32);
@@ -197,9 +216,10 @@ impl Kernel<'_> {
     /// Gradient at a cell corner (grid point), computed directly.
     #[inline(always)]
     pub fn gradient(&self, c: [i32; 3], corner: usize) -> [f32; 3] {
-        gradient_at(
+        gradient_at_dims(
             self.data,
             self.addr,
+            self.dims,
             self.filter,
             c[0] + (corner & 1) as i32,
             c[1] + ((corner >> 1) & 1) as i32,
@@ -216,7 +236,7 @@ impl Kernel<'_> {
         g8: &[[f32; 3]; 8],
         f: [f32; 3],
     ) -> [f32; 3] {
-        let g: [f32; 3] = std::array::from_fn(|ch| trilerp(&g8.map(|g| g[ch]), f));
+        let g = trilerp3(g8, f);
         let n = &s.n;
         let w = [
             n[0][0] * g[0] + n[0][1] * g[1] + n[0][2] * g[2],
@@ -238,7 +258,11 @@ impl Kernel<'_> {
         let x = ndl * SPEC_STEPS as f32;
         let i = x as usize;
         let spec = s.spec[i] + (s.spec[i + 1] - s.spec[i]) * (x - i as f32);
-        rgb.map(|c| c * diffuse + spec)
+        [
+            rgb[0] * diffuse + spec,
+            rgb[1] * diffuse + spec,
+            rgb[2] * diffuse + spec,
+        ]
     }
 
     /// Front-to-back compositing of premultiplied colour; returns true when the ray is opaque enough to stop.
@@ -281,6 +305,25 @@ pub(crate) fn trilerp(v: &[f32; 8], f: [f32; 3]) -> f32 {
     let y0 = x00 + (x10 - x00) * f[1];
     let y1 = x01 + (x11 - x01) * f[1];
     y0 + (y1 - y0) * f[2]
+}
+
+/// [`trilerp`] of three-component corner values (the same operations per component, so the same results).
+#[inline(always)]
+pub(crate) fn trilerp3(v: &[[f32; 3]; 8], f: [f32; 3]) -> [f32; 3] {
+    let lerp = |a: [f32; 3], b: [f32; 3], t: f32| {
+        [
+            a[0] + (b[0] - a[0]) * t,
+            a[1] + (b[1] - a[1]) * t,
+            a[2] + (b[2] - a[2]) * t,
+        ]
+    };
+    let x00 = lerp(v[0], v[1], f[0]);
+    let x10 = lerp(v[2], v[3], f[0]);
+    let x01 = lerp(v[4], v[5], f[0]);
+    let x11 = lerp(v[6], v[7], f[0]);
+    let y0 = lerp(x00, x10, f[1]);
+    let y1 = lerp(x01, x11, f[1]);
+    lerp(y0, y1, f[2])
 }
 
 /// Jitter of pixel `(px, py)` in `[0, 1)`: a hash of the pixel and the seed, independent of threads.

@@ -347,7 +347,15 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             step: state.lut.step,
             ert: opts.ert,
             dir: frame.dir.map(|v| v as f32),
-            inv_dir: frame.dir.map(|v| (1.0 / v) as f32),
+            // Axes the ray runs parallel to (zero in f32) get no inverse and a face that is never nearest.
+            inv_dir: frame.dir.map(|v| {
+                if v as f32 == 0.0 {
+                    0.0
+                } else {
+                    (1.0 / v) as f32
+                }
+            }),
+            no_exit: frame.dir.map(|v| if v as f32 == 0.0 { 1e30 } else { 0.0 }),
             far: frame.dir.map(|v| if v > 0.0 { 1.0 } else { 0.0 }),
             inv_step: 1.0 / state.lut.step,
         };

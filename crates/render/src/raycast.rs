@@ -5,7 +5,7 @@ use crate::camera::RayFrame;
 use crate::kernel::{corner_range, jitter, Kernel, RaySetup};
 use crate::{Counters, GradientCache, RenderOptions, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
-use brickcast_accel::{Cic, Classification, NodeState};
+use brickcast_accel::{BrickNodes, Cic, Classification};
 use brickcast_volume::{BRICK, BRICK_SHIFT};
 use rayon::prelude::*;
 
@@ -26,18 +26,23 @@ pub(crate) struct FramePlan<'a> {
 /// The per-brick gradient cache (paper §4.1): gradients at the brick's 33³ grid points, computed on first use.
 /// A generation counter marks valid entries, so moving to the next brick clears nothing.
 struct BrickGradientCache {
-    grads: Vec<[f32; 3]>,
-    stamp: Vec<u32>,
+    /// Gradient and the generation that computed it, per grid point (x fastest).
+    entries: Vec<([f32; 3], u32)>,
     generation: u32,
     base: [i32; 3],
 }
+
+/// Offsets of a cell's eight corners in the cache (corner `i` at `(i & 1, i >> 1 & 1, i >> 2 & 1)`).
+const CORNER_OFFSETS: [usize; 8] = {
+    let e = CACHE_EDGE;
+    [0, 1, e, e + 1, e * e, e * e + 1, e * e + e, e * e + e + 1]
+};
 
 impl BrickGradientCache {
     fn new() -> Self {
         let n = CACHE_EDGE * CACHE_EDGE * CACHE_EDGE;
         Self {
-            grads: vec![[0.0; 3]; n],
-            stamp: vec![0; n],
+            entries: vec![([0.0; 3], 0); n],
             generation: 0,
             base: [0; 3],
         }
@@ -45,7 +50,7 @@ impl BrickGradientCache {
     fn begin_brick(&mut self, base: [i32; 3]) {
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
-            self.stamp.fill(0);
+            self.entries.iter_mut().for_each(|e| e.1 = 0);
             self.generation = 1;
         }
         self.base = base;
@@ -203,7 +208,7 @@ fn render_tile(
                 continue;
             }
             s.counters.march_calls += 1;
-            while step(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters) {}
+            march(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters);
         }
         let rays = &s.rays;
         s.live.retain(|&i| !rays[i as usize].done);
@@ -221,61 +226,95 @@ fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
 /// the last sample index `k` with `t_k < t_exit`, so every sample skipped before it lies at least one step
 /// inside the box (a margin far larger than the rounding of positions).
 fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
-    let mut t_exit = f32::INFINITY;
     let edge = (1u32 << shift) as f32;
-    for i in 0..3 {
-        if k.dir[i] == 0.0 {
-            continue;
-        }
+    let t_axis = |i: usize| {
         let lo = ((c[i] >> shift) << shift) as f32;
-        // The far face of the box along the ray: +edge when travelling up the axis.
+        // The far face of the box along the ray: +edge when travelling up the axis; an axis the ray runs
+        // parallel to contributes `no_exit` (never the nearest face).
         let bound = lo + edge * k.far[i];
-        t_exit = t_exit.min((bound - r.o[i]) * k.inv_dir[i]);
-    }
+        (bound - r.o[i]) * k.inv_dir[i] + k.no_exit[i]
+    };
+    let t_exit = t_axis(0).min(t_axis(1)).min(t_axis(2));
     // ceil without a libm call: truncate, then round up what was cut off.
     let x = (t_exit - r.t0) * k.inv_step - r.j;
     let i = x as i64;
     i + ((i as f32) < x) as i64 - 1
 }
 
-/// Moves the ray to the last sample before it leaves the aligned box of `2^shift` cells holding `cell` (at
-/// least one sample on); returns the number of samples skipped.
+/// A sample's cell and its weights inside the cell, as [`Kernel::locate`] gives them.
+type Located = ([i32; 3], [f32; 3]);
+
+/// Moves the ray past the aligned box of `2^shift` cells holding `cell` (at least one sample on); returns the
+/// number of samples skipped and, when known, where the new sample lies.
+///
+/// Samples up to [`exit_k`] lie a step inside the box. The next one or two are located exactly as a sample
+/// locates itself and skipped too while their cell is in the box; the first found outside is returned, so
+/// that the caller does not locate it again.
 #[inline(always)]
-fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> u64 {
+fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> (u64, Option<Located>) {
     let r = &ray.setup;
-    let next = exit_k(k, r, cell, shift)
+    let mut next = exit_k(k, r, cell, shift)
         .max(ray.k as i64 + 1)
         .min(r.k_end as i64) as u32;
+    let mut found = None;
+    for _ in 0..2 {
+        if next >= r.k_end {
+            break;
+        }
+        let loc = k.locate(k.position(r, next));
+        let c = loc.0;
+        if ((c[0] ^ cell[0]) | (c[1] ^ cell[1]) | (c[2] ^ cell[2])) >> shift != 0 {
+            found = Some(loc);
+            break;
+        }
+        next += 1;
+    }
     let skipped = (next - ray.k) as u64;
     ray.k = next;
-    skipped
+    (skipped, found)
 }
 
 /// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
-/// or `None` when its level-2 node may be visible. The level-2 bit decides (the classification clears the bits
-/// under transparent ancestors); the ancestors only size the jump.
+/// or `None` when its level-2 node may be visible; also returns the level-2 node's index. The level-2 bit
+/// decides (the classification clears the bits under transparent ancestors); the ancestors only size the jump.
 #[inline(always)]
-fn transparent_node(class: &Classification, b: usize, l: [usize; 3]) -> Option<u32> {
-    let bit = |s: usize| ((l[0] >> s) & 1) | (((l[1] >> s) & 1) << 1) | (((l[2] >> s) & 1) << 2);
-    let i0 = bit(4);
-    let i1 = (i0 << 3) | bit(3);
-    if class.node_visible(b, (i1 << 3) | bit(2)) {
-        return None;
+fn transparent_node(nodes: &BrickNodes, l: [usize; 3]) -> (usize, Option<u32>) {
+    // Level-2 index: the bits of l >> 2 interleaved (x, y, z) with level 0 on top, level 1, then level 2.
+    let i2 = NODE_SPREAD[l[0] & 31] | NODE_SPREAD[l[1] & 31] << 1 | NODE_SPREAD[l[2] & 31] << 2;
+    if nodes.node_visible(i2) {
+        return (i2, None);
     }
-    if class.level0(b, i0) == NodeState::Transparent {
-        return Some(4);
+    if nodes.level0_transparent(i2 >> 6) {
+        return (i2, Some(4));
     }
-    if class.level1_byte(b, i1) == 0 {
-        return Some(3);
+    if nodes.level1_transparent(i2 >> 3) {
+        return (i2, Some(3));
     }
-    Some(2)
+    (i2, Some(2))
 }
 
-/// Advances `ray` by one iteration in brick `b`: a sample taken or skipped, or a jump over a transparent
-/// region. Returns false when the ray has left the brick, terminated or ended.
+/// `NODE_SPREAD[l]`: the three bits of `l >> 2` (a brick-local coordinate's level-0, -1 and -2 node bits)
+/// spread to bit positions 6, 3 and 0, so that a level-2 node index is the three axes' values interleaved.
+const NODE_SPREAD: [usize; 32] = {
+    let mut t = [0usize; 32];
+    let mut l = 0;
+    while l < 32 {
+        let b = l >> 2;
+        t[l] = (b & 1) | ((b >> 1) & 1) << 3 | ((b >> 2) & 1) << 6;
+        l += 1;
+    }
+    t
+};
+
+/// Advances `ray` through brick `b` until it leaves the brick, terminates or ends: samples taken, or skipped
+/// by transparent bricks, octree nodes and CIC cells.
+///
+/// Per ray it remembers the last level-2 node found visible (not tested again while the ray stays in it) and
+/// the last cell's corner values and range (samples in the same cell reuse them); both are exact, so every
+/// sample taken computes what the reference renderer computes for it.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn step(
+fn march(
     k: &Kernel,
     plan: &FramePlan,
     opts: &RenderOptions,
@@ -284,56 +323,88 @@ fn step(
     base: [i32; 3],
     cache: &mut BrickGradientCache,
     c: &mut Counters,
-) -> bool {
+) {
     let skip_bricks = opts.skip != Skip::None;
     let skip_octree = matches!(opts.skip, Skip::Octree | Skip::All);
-    let use_cic = opts.skip == Skip::All;
+    let cic_bits = match opts.skip {
+        Skip::All => plan.cic.brick_bits(b),
+        _ => None,
+    };
+    let nodes = plan.class.brick_nodes(b);
     debug_assert_eq!(cache.base, base);
     let r = ray.setup;
-    {
+    let mut vis_node = usize::MAX;
+    let mut vcell = [i32::MIN; 3];
+    let mut v = [0u16; 8];
+    let mut range = (0u16, 0u16);
+    let mut range_invisible = false;
+    // Where sample `ray.k` lies, when a jump already located it.
+    let mut located: Option<Located> = None;
+    loop {
         c.iterations += 1;
         if ray.k >= r.k_end {
             ray.done = true;
-            return false;
+            return;
         }
-        let (cell, f) = k.locate(k.position(&r, ray.k));
-        let cb = brick_of(cell, plan.brick_counts);
-        if cb != b {
+        let (cell, f) = match located.take() {
+            Some(l) => l,
+            None => k.locate(k.position(&r, ray.k)),
+        };
+        let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
+        // Outside this brick when any local coordinate is outside 0..32.
+        if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
+            let cb = brick_of(cell, plan.brick_counts);
             if skip_bricks && !plan.class.brick_visible(cb) {
                 // The ray is in a transparent brick: jump to where it leaves it.
-                c.skipped_brick += jump(k, ray, cell, BRICK_SHIFT as u32);
-                return true;
+                let (n, l) = jump(k, ray, cell, BRICK_SHIFT as u32);
+                c.skipped_brick += n;
+                located = l;
+                continue;
             }
-            return false;
+            return;
         }
-        let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
-        debug_assert!(local.iter().all(|&l| (0..BRICK as i32).contains(&l)));
+        let lu = local.map(|v| v as usize);
         if skip_octree {
-            if let Some(shift) = transparent_node(plan.class, b, local.map(|v| v as usize)) {
-                // Jump out of the largest transparent node holding the sample.
-                c.skipped_octree += jump(k, ray, cell, shift);
-                return true;
+            let (node, transparent) = transparent_node(&nodes, lu);
+            if node != vis_node {
+                if let Some(shift) = transparent {
+                    // Jump out of the largest transparent node holding the sample.
+                    let (n, l) = jump(k, ray, cell, shift);
+                    c.skipped_octree += n;
+                    located = l;
+                    continue;
+                }
+                vis_node = node;
             }
         }
-        let cell_index =
-            ((local[2] as usize * BRICK) + local[1] as usize) * BRICK + local[0] as usize;
-        if use_cic && plan.cic.is_invisible(b, cell_index) {
-            // Known-invisible cell: jump out of it with one bit test.
-            c.skipped_cic += jump(k, ray, cell, 0);
-            return true;
+        let cell_index = (lu[2] * BRICK + lu[1]) * BRICK + lu[0];
+        if let Some(bits) = cic_bits {
+            if Cic::bit(bits, cell_index) {
+                // Known-invisible cell: jump out of it with one bit test.
+                let (n, l) = jump(k, ray, cell, 0);
+                c.skipped_cic += n;
+                located = l;
+                continue;
+            }
         }
-        let v = k.corners(cell);
-        if use_cic {
-            let (mn, mx) = corner_range(&v);
-            if k.lut.table.invisible(mn, mx) {
-                plan.cic.mark(b, cell_index);
+        if cell != vcell {
+            v = k.corners(cell);
+            range = corner_range(&v);
+            range_invisible = k.lut.table.invisible(range.0, range.1);
+            vcell = cell;
+        }
+        if range_invisible {
+            if let Some(bits) = cic_bits {
+                Cic::set_bit(bits, cell_index);
                 c.cic_marked += 1;
-                c.skipped_cic += jump(k, ray, cell, 0);
-                return true;
+                let (n, l) = jump(k, ray, cell, 0);
+                c.skipped_cic += n;
+                located = l;
+                continue;
             }
         }
         c.samples_taken += 1;
-        if let Some((a, rgb)) = k.classify(&v, f) {
+        if let Some((a, rgb)) = k.classify_in_range(&v, range, f) {
             c.samples_visible += 1;
             let rgb = match &k.shade {
                 Some(sp) => {
@@ -358,22 +429,19 @@ fn step(
                         GradientCache::Brick if cell == ray.last_cell => c.gradients_cached += 8,
                         GradientCache::Brick => {
                             ray.last_cell = cell;
+                            let idx0 = (lu[2] * CACHE_EDGE + lu[1]) * CACHE_EDGE + lu[0];
+                            let generation = cache.generation;
+                            let mut computed = 0;
                             for (i, g) in ray.g8.iter_mut().enumerate() {
-                                let l = [
-                                    local[0] as usize + (i & 1),
-                                    local[1] as usize + ((i >> 1) & 1),
-                                    local[2] as usize + ((i >> 2) & 1),
-                                ];
-                                let idx = (l[2] * CACHE_EDGE + l[1]) * CACHE_EDGE + l[0];
-                                if cache.stamp[idx] == cache.generation {
-                                    c.gradients_cached += 1;
-                                } else {
-                                    cache.grads[idx] = k.gradient(cell, i);
-                                    cache.stamp[idx] = cache.generation;
-                                    c.gradients_computed += 1;
+                                let e = &mut cache.entries[idx0 + CORNER_OFFSETS[i]];
+                                if e.1 != generation {
+                                    *e = (k.gradient(cell, i), generation);
+                                    computed += 1;
                                 }
-                                *g = cache.grads[idx];
+                                *g = e.0;
                             }
+                            c.gradients_computed += computed;
+                            c.gradients_cached += 8 - computed;
                         }
                     }
                     k.shade(sp, rgb, &ray.g8, f)
@@ -382,17 +450,31 @@ fn step(
             };
             if k.composite(&mut ray.acc, rgb, a) {
                 ray.done = true;
-                return false;
+                return;
             }
         }
         ray.k += 1;
-        true
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn node_spread_matches_the_octree_index() {
+        for x in 0..32usize {
+            for y in 0..32usize {
+                for z in 0..32usize {
+                    let bit =
+                        |s: usize| ((x >> s) & 1) | (((y >> s) & 1) << 1) | (((z >> s) & 1) << 2);
+                    let want = (((bit(4) << 3) | bit(3)) << 3) | bit(2);
+                    let got = NODE_SPREAD[x] | NODE_SPREAD[y] << 1 | NODE_SPREAD[z] << 2;
+                    assert_eq!(got, want);
+                }
+            }
+        }
+    }
     use crate::gradient::{gradient_at, GradientFilter};
     use brickcast_volume::Addressing;
 
@@ -422,12 +504,14 @@ mod tests {
                         ];
                         let p = [0, 1, 2].map(|a| base[a] + l[a] as i32);
                         let direct = gradient_at(data, &addr, filter, p[0], p[1], p[2]);
-                        if cache.stamp[i] != cache.generation {
+                        if cache.entries[i].1 != cache.generation {
                             assert_eq!(pass, 0, "entry lost between passes");
-                            cache.grads[i] = direct;
-                            cache.stamp[i] = cache.generation;
+                            cache.entries[i] = (direct, cache.generation);
                         }
-                        assert_eq!(cache.grads[i].map(f32::to_bits), direct.map(f32::to_bits));
+                        assert_eq!(
+                            cache.entries[i].0.map(f32::to_bits),
+                            direct.map(f32::to_bits)
+                        );
                     }
                 }
             }
@@ -435,6 +519,6 @@ mod tests {
         // A new brick invalidates everything without clearing.
         let g = cache.generation;
         cache.begin_brick([0; 3]);
-        assert!(cache.stamp.iter().all(|&s| s != cache.generation) && cache.generation == g + 1);
+        assert!(cache.entries.iter().all(|e| e.1 != cache.generation) && cache.generation == g + 1);
     }
 }
