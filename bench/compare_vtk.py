@@ -312,6 +312,8 @@ def main():
     ap.add_argument("--step", type=float, default=0.5)
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--extra-steps", default="1,2,4",
+                    help="brickcast also at these steps (voxels), for frame time at equal quality")
     ap.add_argument("--out", default=None, help="output folder (default: target/compare-vtk/NAME-TF)")
     ap.add_argument("--brickcast", default=None, help="a brickcast binary (default: build target/release)")
     ap.add_argument("--self-test", action="store_true", help="check the conventions (no vtk needed)")
@@ -347,16 +349,20 @@ def main():
     common = ["--size", f"{W}x{H}", "--tf", args.tf, "--zoom", f"{zoom:.9g}", "--elevation", "0",
               "--azimuths", ",".join(f"{a:g}" for a in azimuths), "--json"]
 
-    results = {"brickcast": [], "vtk": []}
+    extra = [float(x) for x in args.extra_steps.split(",") if x.strip()]
+    # Variants: brickcast at the locked step (the main comparison), brickcast at larger steps, VTK.
+    variants = {"brickcast": args.step, **{f"brickcast-step{x:g}": x for x in extra}}
+    results = {k: [] for k in [*variants, "vtk"]}
     for rnd in range(args.rounds):
         save = rnd == 0
-        # brickcast in its own process.
-        rep = json.loads(run([bc, "render", vol, "-o", os.path.join(out, "brickcast.png"),
-                              "--step", f"{args.step:g}", *common]))
-        results["brickcast"].append({
-            "setup_s": rep["setup_s"], "first_image_s": rep["setup_s"] + rep["frames"][0]["frame_s"],
-            "frames_s": [f["frame_s"] for f in rep["frames"]], "peak_rss_bytes": rep["peak_rss_bytes"],
-            "counters": [f["counters"] for f in rep["frames"]]})
+        # brickcast in its own process (one per variant).
+        for name, step in variants.items():
+            rep = json.loads(run([bc, "render", vol, "-o", os.path.join(out, f"{name}.png"),
+                                  "--step", f"{step:g}", *common]))
+            results[name].append({
+                "setup_s": rep["setup_s"], "first_image_s": rep["setup_s"] + rep["frames"][0]["frame_s"],
+                "frames_s": [f["frame_s"] for f in rep["frames"]], "peak_rss_bytes": rep["peak_rss_bytes"],
+                "counters": [f["counters"] for f in rep["frames"]]})
         # VTK in its own process.
         job["save"] = save
         jf = os.path.join(out, "vtk-job.json")
@@ -368,11 +374,11 @@ def main():
 
     # Reference: brickcast at step 0.0625 (every acceleration leaves the image unchanged; tests prove it).
     run([bc, "render", vol, "-o", os.path.join(out, "reference.png"), "--step", "0.0625", *common])
-    quality = {"brickcast": [], "vtk": []}
+    quality = {k: [] for k in results}
     for i in range(args.frames):
         ref = read_png_rgb(os.path.join(out, f"reference-{i:03}.png"))
-        quality["brickcast"].append(psnr(read_png_rgb(os.path.join(out, f"brickcast-{i:03}.png")), ref))
-        quality["vtk"].append(psnr(read_png_rgb(os.path.join(out, f"vtk-{i:03}.png")), ref))
+        for k in results:
+            quality[k].append(psnr(read_png_rgb(os.path.join(out, f"{k}-{i:03}.png")), ref))
     for i in range(min(2, args.frames)):
         side_by_side([os.path.join(out, f"{k}-{i:03}.png") for k in ("brickcast", "vtk", "reference")],
                      os.path.join(out, f"side-by-side-{i:03}.png"))
@@ -390,6 +396,9 @@ def main():
         }
     s = {k: summary(k) for k in results}
     b, v = s["brickcast"], s["vtk"]
+    # At equal or better quality: the fastest brickcast variant whose PSNR is at least VTK's.
+    eq_name = min((k for k in variants if s[k]["psnr_db"] >= v["psnr_db"]),
+                  key=lambda k: s[k]["median_frame_s"], default=None)
     report = {"input": args.input, "tf": args.tf, "size": W, "step": args.step, "zoom": zoom,
               "azimuths": azimuths, "dims": info["dims"], "cpus": os.cpu_count(), "summary": s,
               "vtk_baseline_rss_bytes": results["vtk"][0]["baseline_rss_bytes"], "raw": results,
@@ -400,13 +409,23 @@ def main():
           f"{os.cpu_count()} cores")
     print("| renderer | median frame ms (min–max) | setup s | first image s | peak memory | PSNR dB | max error |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    for k, x in (("brickcast", b), ("VTK fixed-point", v)):
+    rows = [(f"brickcast, step {variants[k]:g}", s[k]) for k in variants] + [
+        (f"VTK fixed-point, step {args.step:g}", v)]
+    for k, x in rows:
         print(f"| {k} | {x['median_frame_s'] * 1e3:.0f} ({x['min_frame_s'] * 1e3:.0f}–{x['max_frame_s'] * 1e3:.0f})"
               f" | {x['setup_s']:.2f} | {x['first_image_s']:.2f} | {mb(x['peak_rss_bytes'])} | "
               f"{x['psnr_db']:.1f} | {x['max_error']:.0f} |")
     print(f"| brickcast / VTK | {b['median_frame_s'] / v['median_frame_s']:.2f}x frame time "
           f"({v['median_frame_s'] / b['median_frame_s']:.2f}x frame rate) | {b['setup_s'] / v['setup_s']:.2f}x | "
           f"{b['first_image_s'] / v['first_image_s']:.2f}x | {b['peak_rss_bytes'] / v['peak_rss_bytes']:.2f}x | | |")
+    if eq_name:
+        e = s[eq_name]
+        print(f"| at equal or better PSNR: brickcast step {variants[eq_name]:g} / VTK | "
+              f"{v['median_frame_s'] / e['median_frame_s']:.2f}x frame rate | | | | "
+              f"{e['psnr_db']:.1f} vs {v['psnr_db']:.1f} | |")
+    report["equal_quality"] = eq_name and {"variant": eq_name, "step": variants[eq_name],
+                                           "frame_rate_ratio": v["median_frame_s"] / s[eq_name]["median_frame_s"]}
+    json.dump(report, open(os.path.join(out, "results.json"), "w"), indent=1)
     print(f"(VTK's process holds {mb(report['vtk_baseline_rss_bytes'])} after importing vtk, before loading)")
     print(f"images and results.json in {out}")
 

@@ -394,13 +394,17 @@ fn view(a: ViewCmd) -> Result<()> {
         })
         .transpose()?;
     let (vol, report) = a.input.load()?;
+    // What the page shows: the last two path components (a series folder is often called `dicom`).
     let name = if a.input.input.starts_with("demo") {
         a.input.input.clone()
     } else {
-        std::path::Path::new(&a.input.input)
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| a.input.input.clone())
+        let p = std::path::Path::new(&a.input.input);
+        let parts: Vec<String> = p
+            .components()
+            .filter(|c| matches!(c, std::path::Component::Normal(_)))
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
+        parts[parts.len().saturating_sub(2)..].join("/")
     };
     let loaded = brickcast_viewer::Loaded::new(vol, &report, &name);
     let state = brickcast_viewer::AppState::new(loaded, root, a.input.options()?);
