@@ -74,17 +74,11 @@ fn issue3_oblique_mr_round_trips_with_its_direction() {
 #[test]
 fn issue3_scaled_uint8_nifti_round_trips_as_float() {
     // uint8 with scl_slope 2.2086: data values are not whole numbers, so float32 keeps them.
-    let Some(dir) = data_path("nilearn-mni152-t1-nifti") else {
+    let Some(f) = data_path("prism-avm-cta-nifti/AVM.nii.gz") else {
         return;
     };
-    let f = std::fs::read_dir(&dir)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.to_string_lossy().ends_with(".nii.gz"))
-        .expect("a .nii.gz in the folder");
     let (v, _) = load(f.to_str().unwrap(), &ReadOptions::default(), &no_progress).unwrap();
-    let out = tmp("mni.nrrd");
+    let out = tmp("avm.nrrd");
     assert_eq!(write(&v, &out).unwrap(), WriteType::F32);
     let (back, _) = load(out.to_str().unwrap(), &ReadOptions::default(), &no_progress).unwrap();
     // Float data are re-quantized to 16 bits over their range: equal within one quantization step.
