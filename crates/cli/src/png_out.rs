@@ -14,12 +14,7 @@ pub(crate) fn write(path: &Path, img: &Image) -> Result<()> {
     let mut w = enc
         .write_header()
         .with_context(|| format!("writing {}", path.display()))?;
-    let rgb: Vec<u8> = img
-        .to_rgba8()
-        .chunks(4)
-        .flat_map(|p| [p[0], p[1], p[2]])
-        .collect();
-    w.write_image_data(&rgb)
+    w.write_image_data(&img.to_rgb8())
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

@@ -175,6 +175,14 @@ impl Image {
             .flat_map(|p| [q(p[0]), q(p[1]), q(p[2]), q(p[3])])
             .collect()
     }
+    /// 8-bit RGB, composited over black (what the PNG writer and the viewer send).
+    pub fn to_rgb8(&self) -> Vec<u8> {
+        let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+        self.pixels
+            .iter()
+            .flat_map(|p| [q(p[0]), q(p[1]), q(p[2])])
+            .collect()
+    }
     /// Largest difference between two images' 8-bit channels.
     pub fn max_diff_u8(&self, o: &Image) -> u8 {
         self.to_rgba8()

@@ -196,7 +196,7 @@ async fn main() {
     r.prepare(&tf, 0.5, brickcast_accel::ClassifyMode::Post);
     let cam = brickcast_render::Camera::new(size, size).with_azimuth(30.0);
     let img = r.render(&cam, &Default::default()).image;
-    let rgb = image::rgb8(&img);
+    let rgb = img.to_rgb8();
     println!("\n| encoder ({size}x{size}) | ms (median of 9) | bytes |");
     println!("|---|---:|---:|");
     let row = |name: &str, f: &dyn Fn() -> Vec<u8>| {

@@ -1,7 +1,6 @@
 //! Frames as the page receives them: the volume's histogram and the encoded image.
 
 use crate::protocol::Histogram;
-use brickcast_render::Image;
 use brickcast_volume::{Volume, BRICK};
 use rayon::prelude::*;
 
@@ -48,15 +47,6 @@ pub fn histogram(volume: &Volume) -> Histogram {
         hi: enc.to_value(hi as f64 + 1.0),
         counts,
     }
-}
-
-/// 8-bit RGB of an image composited over black.
-pub fn rgb8(img: &Image) -> Vec<u8> {
-    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-    img.pixels
-        .iter()
-        .flat_map(|p| [q(p[0]), q(p[1]), q(p[2])])
-        .collect()
 }
 
 /// JPEG quality while the user interacts (percent).

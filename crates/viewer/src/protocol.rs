@@ -8,7 +8,7 @@
 //! - Every client message is validated ([`ClientMsg::validate`]) before it touches the renderer.
 //! - One render is in flight per connection; a newer view replaces an older one that has not started.
 
-use brickcast_render::{Counters, TransferFunction};
+use brickcast_render::{Counters, GradientFilter, TransferFunction};
 use serde::{Deserialize, Serialize};
 
 /// Largest image edge a client may ask for, pixels.
@@ -58,7 +58,7 @@ pub struct Settings {
     /// Blinn–Phong shading.
     pub shading: bool,
     /// `central`, `sobel` or `neumann`.
-    pub gradient: Gradient,
+    pub gradient: GradientFilter,
     /// Object sample distance, voxels.
     pub step: f32,
     /// Post- or pre-classification.
@@ -69,23 +69,11 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             shading: true,
-            gradient: Gradient::Neumann,
+            gradient: GradientFilter::Neumann,
             step: 0.5,
             classification: Classification::Post,
         }
     }
-}
-
-/// Gradient filter names on the wire.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Gradient {
-    /// Central differences.
-    Central,
-    /// Sobel.
-    Sobel,
-    /// Neumann 4D linear regression.
-    Neumann,
 }
 
 /// Classification order on the wire.

@@ -9,13 +9,11 @@
 //! - Rendering runs on blocking threads (and the rayon pool), never on the async runtime's workers.
 
 use crate::image;
-use crate::protocol::{
-    Classification, ClientMsg, FrameHeader, Gradient, ServerMsg, Settings, ViewReq,
-};
+use crate::protocol::{Classification, ClientMsg, FrameHeader, ServerMsg, Settings, ViewReq};
 use crate::{AppState, Loaded};
 use axum::extract::ws::{Message, WebSocket};
 use brickcast_accel::ClassifyMode;
-use brickcast_render::{Camera, GradientFilter, RenderOptions, Renderer, TransferFunction, Zoom};
+use brickcast_render::{Camera, RenderOptions, Renderer, TransferFunction, Zoom};
 use futures_util::{SinkExt, StreamExt};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -202,14 +200,6 @@ fn mode(c: Classification) -> ClassifyMode {
     }
 }
 
-fn filter(g: Gradient) -> GradientFilter {
-    match g {
-        Gradient::Central => GradientFilter::Central,
-        Gradient::Sobel => GradientFilter::Sobel,
-        Gradient::Neumann => GradientFilter::Neumann,
-    }
-}
-
 /// The image edge fraction and step of a frame.
 fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
     if !v.interactive {
@@ -257,7 +247,7 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Vec<u8> {
         ],
     };
     let opts = RenderOptions {
-        gradient: filter(rs.settings.gradient),
+        gradient: rs.settings.gradient,
         shading: rs.settings.shading,
         ..Default::default()
     };
@@ -267,7 +257,7 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Vec<u8> {
         rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w * h) as f64);
     }
     let te = Instant::now();
-    let rgb = image::rgb8(&frame.image);
+    let rgb = frame.image.to_rgb8();
     let (bytes, format) = if v.interactive {
         (image::jpeg(&rgb, w, h), "jpeg")
     } else {
