@@ -58,15 +58,37 @@ pub(crate) struct Kernel<'a> {
     pub far: [f32; 3],
     /// `1 / step`.
     pub inv_step: f32,
+    /// One step along the ray, `dir · step`, in fixed-point units ([`FIX_SHIFT`]).
+    pub d_fix: [i64; 3],
+}
+
+/// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
+/// `p0 + k · d_fix` in exact integer arithmetic, so a ray located after a jump lands on exactly the point that
+/// stepping would reach, the cell is a shift and the weights are the fraction bits.
+pub(crate) const FIX_SHIFT: u32 = 32;
+/// Fixed-point units per voxel.
+const FIX_ONE: f64 = (1u64 << FIX_SHIFT) as f64;
+
+/// `d_fix` of a step of `step` voxels along the unit direction `dir`.
+pub(crate) fn fixed_step(dir: [f32; 3], step: f32) -> [i64; 3] {
+    dir.map(|d| (d as f64 * step as f64 * FIX_ONE).round() as i64)
 }
 
 /// A ray: its origin, the lattice `t_k = t0 + (k + j)·step`, and how many samples lie in the volume.
+///
+/// # Invariants
+/// Every sample `k < k_end` lies in the sampled box: `0 ≤ p0 + k·d_fix ≤ (n − 1)·2^FIX_SHIFT` on each axis
+/// (checked in integers by [`Kernel::setup`]), so [`Kernel::locate`] needs no clamping.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RaySetup {
+    /// Origin, voxels (approximate geometry of skips only).
     pub o: [f32; 3],
+    /// Ray parameter of the lattice origin, voxels.
     pub t0: f32,
     pub j: f32,
     pub k_end: u32,
+    /// Position of sample 0, fixed point.
+    pub p0: [i64; 3],
 }
 
 impl Kernel<'_> {
@@ -94,34 +116,51 @@ impl Kernel<'_> {
         if n < 0.0 {
             return None;
         }
+        let mut k_end = n as u32 + 1;
+        let mut t0 = t_in;
+        let t_first = t_in as f64 + j as f64 * self.step as f64;
+        let mut p0: [i64; 3] = std::array::from_fn(|i| {
+            ((o[i] as f64 + self.dir[i] as f64 * t_first) * FIX_ONE).round() as i64
+        });
+        let hi = self.dims.map(|n| ((n - 1) as i64) << FIX_SHIFT);
+        let at = |p0: [i64; 3], k: u32| -> [i64; 3] {
+            std::array::from_fn(|i| p0[i] + k as i64 * self.d_fix[i])
+        };
+        let inside = |p: [i64; 3]| (0..3).all(|i| p[i] >= 0 && p[i] <= hi[i]);
+        // Rounding may put the first or last sample just outside the box: drop those samples, so that every
+        // sample lies inside exactly (the positions are linear in k, so the inside ones form an interval).
+        while k_end > 0 && !inside(at(p0, k_end - 1)) {
+            k_end -= 1;
+        }
+        while k_end > 0 && !inside(p0) {
+            p0 = at(p0, 1);
+            t0 += self.step;
+            k_end -= 1;
+        }
+        if k_end == 0 {
+            return None;
+        }
         Some(RaySetup {
             o,
-            t0: t_in,
+            t0,
             j,
-            k_end: n as u32 + 1,
+            k_end,
+            p0,
         })
     }
 
-    /// Position of sample `k`.
+    /// The cell holding sample `k` of ray `r` and the sample's weights inside it (each in `[0, 1]`).
     #[inline(always)]
-    pub fn position(&self, r: &RaySetup, k: u32) -> [f32; 3] {
-        let t = r.t0 + (k as f32 + r.j) * self.step;
-        [
-            r.o[0] + self.dir[0] * t,
-            r.o[1] + self.dir[1] * t,
-            r.o[2] + self.dir[2] * t,
-        ]
-    }
-
-    /// The cell holding `p` (clamped to the volume) and the weights inside it.
-    #[inline(always)]
-    pub fn locate(&self, p: [f32; 3]) -> ([i32; 3], [f32; 3]) {
+    pub fn locate(&self, r: &RaySetup, k: u32) -> ([i32; 3], [f32; 3]) {
+        debug_assert!(k < r.k_end);
         let mut c = [0i32; 3];
         let mut f = [0f32; 3];
         for i in 0..3 {
-            let ci = floor_i32(p[i]).clamp(0, self.dims[i] - 1);
-            c[i] = ci;
-            f[i] = (p[i] - ci as f32).clamp(0.0, 1.0);
+            let p = r.p0[i] + k as i64 * self.d_fix[i];
+            debug_assert!(p >= 0 && p <= ((self.dims[i] - 1) as i64) << FIX_SHIFT);
+            c[i] = (p >> FIX_SHIFT) as i32;
+            // The top 24 fraction bits: exact in an f32.
+            f[i] = ((p as u32) >> 8) as f32 * (1.0 / (1u32 << 24) as f32);
         }
         (c, f)
     }
@@ -286,13 +325,6 @@ pub(crate) fn corner_range(v: &[u16; 8]) -> (u16, u16) {
         mx = mx.max(c);
     }
     (mn, mx)
-}
-
-/// `floor` for positions (|x| < 2³¹), inlined without a libm call.
-#[inline(always)]
-pub(crate) fn floor_i32(x: f32) -> i32 {
-    let i = x as i32;
-    i - ((i as f32) > x) as i32
 }
 
 /// Trilinear interpolation of corner values (corner `i` at offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`).

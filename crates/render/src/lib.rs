@@ -366,6 +366,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             no_exit: frame.dir.map(|v| if v as f32 == 0.0 { 1e30 } else { 0.0 }),
             far: frame.dir.map(|v| if v > 0.0 { 1.0 } else { 0.0 }),
             inv_step: 1.0 / state.lut.step,
+            d_fix: kernel::fixed_step(frame.dir.map(|v| v as f32), state.lut.step),
         };
         let mut counters = Counters::default();
         let pixels = if opts.reference {

@@ -148,6 +148,7 @@ fn render_tile(
                     t0: 0.0,
                     j,
                     k_end: 0,
+                    p0: [0; 3],
                 },
                 k: 0,
                 acc: [0.0; 4],
@@ -261,7 +262,7 @@ fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> (u64, Option<L
         if next >= r.k_end {
             break;
         }
-        let loc = k.locate(k.position(r, next));
+        let loc = k.locate(r, next);
         let c = loc.0;
         if ((c[0] ^ cell[0]) | (c[1] ^ cell[1]) | (c[2] ^ cell[2])) >> shift != 0 {
             found = Some(loc);
@@ -348,7 +349,7 @@ fn march(
         }
         let (cell, f) = match located.take() {
             Some(l) => l,
-            None => k.locate(k.position(&r, ray.k)),
+            None => k.locate(&r, ray.k),
         };
         let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
         // Outside this brick when any local coordinate is outside 0..32.

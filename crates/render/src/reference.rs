@@ -23,7 +23,7 @@ pub(crate) fn render(
             counters.rays_traced += 1;
             let mut acc = [0.0f32; 4];
             for s in 0..r.k_end {
-                let (c, f) = k.locate(k.position(&r, s));
+                let (c, f) = k.locate(&r, s);
                 let v = k.corners(c);
                 counters.samples_taken += 1;
                 let Some((a, rgb)) = k.classify(&v, f) else {
