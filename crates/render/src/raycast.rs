@@ -251,14 +251,23 @@ type Located = ([i32; 3], [f32; 3]);
 /// Samples up to [`exit_k`] lie a step inside the box. The next one or two are located exactly as a sample
 /// locates itself and skipped too while their cell is in the box; the first found outside is returned, so
 /// that the caller does not locate it again.
+///
+/// A single cell holds at most a few samples at steps of half a voxel or more: there the samples after the
+/// current one are simply located one by one (exact, and cheaper than intersecting the box).
 #[inline(always)]
 fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> (u64, Option<Located>) {
     let r = &ray.setup;
-    let mut next = exit_k(k, r, cell, shift)
-        .max(ray.k as i64 + 1)
-        .min(r.k_end as i64) as u32;
+    let (mut next, tries) = if shift == 0 && k.step >= 0.5 {
+        // At most ⌈√3 / step⌉ + 1 samples lie in a cell.
+        (ray.k + 1, 5)
+    } else {
+        let e = exit_k(k, r, cell, shift)
+            .max(ray.k as i64 + 1)
+            .min(r.k_end as i64) as u32;
+        (e, 2)
+    };
     let mut found = None;
-    for _ in 0..2 {
+    for _ in 0..tries {
         if next >= r.k_end {
             break;
         }
