@@ -218,7 +218,8 @@ impl Kernel<'_> {
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
                 let s = trilerp(&vf, f).clamp(mn as f32, mx as f32);
                 let x = s - lut.lo as f32;
-                let i = x as usize;
+                // x ≥ 0 (s is at least the corners' minimum); through i32, a cheaper conversion than usize.
+                let i = x as i32 as usize;
                 let fr = x - i as f32;
                 let (a0, a1) = (lut.alpha[i], lut.alpha[i + 1]);
                 let a = a0 + (a1 - a0) * fr;
@@ -295,7 +296,7 @@ impl Kernel<'_> {
         let diffuse = s.ka + s.kd * ndl;
         // Headlight: the half vector is the light direction, so N·H = N·L.
         let x = ndl * SPEC_STEPS as f32;
-        let i = x as usize;
+        let i = x as i32 as usize;
         let spec = s.spec[i] + (s.spec[i + 1] - s.spec[i]) * (x - i as f32);
         [
             rgb[0] * diffuse + spec,
@@ -319,12 +320,14 @@ impl Kernel<'_> {
 /// Smallest and largest of a cell's corner values.
 #[inline(always)]
 pub(crate) fn corner_range(v: &[u16; 8]) -> (u16, u16) {
-    let (mut mn, mut mx) = (v[0], v[0]);
-    for &c in &v[1..] {
-        mn = mn.min(c);
-        mx = mx.max(c);
-    }
-    (mn, mx)
+    // Pairwise, so the chains are three deep instead of seven.
+    let m4: [(u16, u16); 4] = std::array::from_fn(|i| {
+        let (a, b) = (v[2 * i], v[2 * i + 1]);
+        (a.min(b), a.max(b))
+    });
+    let (a, b) = (m4[0].0.min(m4[1].0), m4[2].0.min(m4[3].0));
+    let (c, d) = (m4[0].1.max(m4[1].1), m4[2].1.max(m4[3].1));
+    (a.min(b), c.max(d))
 }
 
 /// Trilinear interpolation of corner values (corner `i` at offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`).

@@ -238,7 +238,7 @@ fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
     let t_exit = t_axis(0).min(t_axis(1)).min(t_axis(2));
     // ceil without a libm call: truncate, then round up what was cut off.
     let x = (t_exit - r.t0) * k.inv_step - r.j;
-    let i = x as i64;
+    let i = x as i32 as i64;
     i + ((i as f32) < x) as i64 - 1
 }
 
