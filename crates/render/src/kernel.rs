@@ -255,8 +255,8 @@ impl Kernel<'_> {
 
     /// Gradient at a cell corner (grid point), computed directly.
     #[inline(always)]
-    pub fn gradient(&self, c: [i32; 3], corner: usize) -> [f32; 3] {
-        gradient_at_dims(
+    pub fn gradient(&self, c: [i32; 3], corner: usize) -> Grad {
+        let [x, y, z] = gradient_at_dims(
             self.data,
             self.addr,
             self.dims,
@@ -264,7 +264,8 @@ impl Kernel<'_> {
             c[0] + (corner & 1) as i32,
             c[1] + ((corner >> 1) & 1) as i32,
             c[2] + ((corner >> 2) & 1) as i32,
-        )
+        );
+        [x, y, z, 0.0]
     }
 
     /// Shades `rgb` with the gradient interpolated from the eight corner gradients.
@@ -273,10 +274,10 @@ impl Kernel<'_> {
         &self,
         s: &ShadeParams,
         rgb: [f32; 3],
-        g8: &[[f32; 3]; 8],
+        g8: &[Grad; 8],
         f: [f32; 3],
     ) -> [f32; 3] {
-        let g = trilerp3(g8, f);
+        let g = trilerp4(g8, f);
         let n = &s.n;
         let w = [
             n[0][0] * g[0] + n[0][1] * g[1] + n[0][2] * g[2],
@@ -342,16 +343,14 @@ pub(crate) fn trilerp(v: &[f32; 8], f: [f32; 3]) -> f32 {
     y0 + (y1 - y0) * f[2]
 }
 
-/// [`trilerp`] of three-component corner values (the same operations per component, so the same results).
+/// A gradient in the first three lanes and 0 in the fourth: four lanes, so that interpolating eight of them
+/// is packed arithmetic.
+pub(crate) type Grad = [f32; 4];
+
+/// [`trilerp`] of four-lane corner values (the same operations per lane, so the same results).
 #[inline(always)]
-pub(crate) fn trilerp3(v: &[[f32; 3]; 8], f: [f32; 3]) -> [f32; 3] {
-    let lerp = |a: [f32; 3], b: [f32; 3], t: f32| {
-        [
-            a[0] + (b[0] - a[0]) * t,
-            a[1] + (b[1] - a[1]) * t,
-            a[2] + (b[2] - a[2]) * t,
-        ]
-    };
+pub(crate) fn trilerp4(v: &[Grad; 8], f: [f32; 3]) -> Grad {
+    let lerp = |a: Grad, b: Grad, t: f32| -> Grad { std::array::from_fn(|i| a[i] + (b[i] - a[i]) * t) };
     let x00 = lerp(v[0], v[1], f[0]);
     let x10 = lerp(v[2], v[3], f[0]);
     let x01 = lerp(v[4], v[5], f[0]);

@@ -2,7 +2,7 @@
 //! rays advanced through a brick before the next (image-order rays, object-order processing).
 
 use crate::camera::RayFrame;
-use crate::kernel::{corner_range, jitter, Kernel, RaySetup};
+use crate::kernel::{corner_range, jitter, Grad, Kernel, RaySetup};
 use crate::{Counters, GradientCache, RenderOptions, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::{BrickNodes, Cic, Classification};
@@ -26,8 +26,10 @@ pub(crate) struct FramePlan<'a> {
 /// The per-brick gradient cache (paper §4.1): gradients at the brick's 33³ grid points, computed on first use.
 /// A generation counter marks valid entries, so moving to the next brick clears nothing.
 struct BrickGradientCache {
-    /// Gradient and the generation that computed it, per grid point (x fastest).
-    entries: Vec<([f32; 3], u32)>,
+    /// Gradient per grid point (x fastest).
+    grads: Vec<Grad>,
+    /// The generation that computed `grads[i]`.
+    gens: Vec<u32>,
     generation: u32,
     base: [i32; 3],
 }
@@ -42,7 +44,8 @@ impl BrickGradientCache {
     fn new() -> Self {
         let n = CACHE_EDGE * CACHE_EDGE * CACHE_EDGE;
         Self {
-            entries: vec![([0.0; 3], 0); n],
+            grads: vec![[0.0; 4]; n],
+            gens: vec![0; n],
             generation: 0,
             base: [0; 3],
         }
@@ -50,7 +53,7 @@ impl BrickGradientCache {
     fn begin_brick(&mut self, base: [i32; 3]) {
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
-            self.entries.iter_mut().for_each(|e| e.1 = 0);
+            self.gens.iter_mut().for_each(|g| *g = 0);
             self.generation = 1;
         }
         self.base = base;
@@ -67,7 +70,7 @@ struct Ray {
     py: u32,
     done: bool,
     /// Gradients at the corners of `last_cell` (exact values, so valid across bricks).
-    g8: [[f32; 3]; 8],
+    g8: [Grad; 8],
     last_cell: [i32; 3],
 }
 
@@ -155,7 +158,7 @@ fn render_tile(
                 px: px as u32,
                 py: py as u32,
                 done: true,
-                g8: [[0.0; 3]; 8],
+                g8: [[0.0; 4]; 8],
                 last_cell: [i32::MIN; 3],
             };
             if let Some(r) = k.setup(frame.ray_origin(px as usize, py as usize), j) {
@@ -442,13 +445,17 @@ fn march(
                             let idx0 = (lu[2] * CACHE_EDGE + lu[1]) * CACHE_EDGE + lu[0];
                             let generation = cache.generation;
                             let mut computed = 0;
+                            // One bounds check for the cell's corners, then constant offsets.
+                            let grads = &mut cache.grads[idx0..=idx0 + CORNER_OFFSETS[7]];
+                            let gens = &mut cache.gens[idx0..=idx0 + CORNER_OFFSETS[7]];
                             for (i, g) in ray.g8.iter_mut().enumerate() {
-                                let e = &mut cache.entries[idx0 + CORNER_OFFSETS[i]];
-                                if e.1 != generation {
-                                    *e = (k.gradient(cell, i), generation);
+                                let o = CORNER_OFFSETS[i];
+                                if gens[o] != generation {
+                                    grads[o] = k.gradient(cell, i);
+                                    gens[o] = generation;
                                     computed += 1;
                                 }
-                                *g = e.0;
+                                *g = grads[o];
                             }
                             c.gradients_computed += computed;
                             c.gradients_cached += 8 - computed;
@@ -514,12 +521,13 @@ mod tests {
                         ];
                         let p = [0, 1, 2].map(|a| base[a] + l[a] as i32);
                         let direct = gradient_at(data, &addr, filter, p[0], p[1], p[2]);
-                        if cache.entries[i].1 != cache.generation {
+                        if cache.gens[i] != cache.generation {
                             assert_eq!(pass, 0, "entry lost between passes");
-                            cache.entries[i] = (direct, cache.generation);
+                            cache.grads[i] = [direct[0], direct[1], direct[2], 0.0];
+                            cache.gens[i] = cache.generation;
                         }
                         assert_eq!(
-                            cache.entries[i].0.map(f32::to_bits),
+                            cache.grads[i][..3].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
                             direct.map(f32::to_bits)
                         );
                     }
@@ -529,6 +537,6 @@ mod tests {
         // A new brick invalidates everything without clearing.
         let g = cache.generation;
         cache.begin_brick([0; 3]);
-        assert!(cache.entries.iter().all(|e| e.1 != cache.generation) && cache.generation == g + 1);
+        assert!(cache.gens.iter().all(|&e| e != cache.generation) && cache.generation == g + 1);
     }
 }

@@ -12,7 +12,7 @@ pub(crate) fn render(
     counters: &mut Counters,
 ) -> Vec<[f32; 4]> {
     let mut out = vec![[0.0f32; 4]; frame.width * frame.height];
-    let mut g8 = [[0.0f32; 3]; 8];
+    let mut g8 = [[0.0f32; 4]; 8];
     for py in 0..frame.height {
         for px in 0..frame.width {
             counters.rays += 1;
