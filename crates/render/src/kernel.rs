@@ -200,23 +200,23 @@ impl Kernel<'_> {
     /// Opacity and colour of a sample, or `None` when its opacity is zero (it contributes nothing).
     #[inline(always)]
     pub fn classify(&self, v: &[u16; 8], f: [f32; 3]) -> Option<(f32, [f32; 3])> {
-        self.classify_in_range(v, corner_range(v), f)
+        self.classify_in_range(v, &v.map(|c| c as f32), corner_range(v), f)
     }
 
-    /// [`Kernel::classify`] with the corners' range `(min, max)` already known.
+    /// [`Kernel::classify`] with the corners as floats (`vf`) and their range `(min, max)` already known.
     #[inline(always)]
     pub fn classify_in_range(
         &self,
         v: &[u16; 8],
+        vf: &[f32; 8],
         (mn, mx): (u16, u16),
         f: [f32; 3],
     ) -> Option<(f32, [f32; 3])> {
         let lut = self.lut;
         match lut.mode {
             ClassifyMode::Post => {
-                let vf = v.map(|c| c as f32);
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
-                let s = trilerp(&vf, f).clamp(mn as f32, mx as f32);
+                let s = trilerp(vf, f).clamp(mn as f32, mx as f32);
                 let x = s - lut.lo as f32;
                 // x ≥ 0 (s is at least the corners' minimum); through i32, a cheaper conversion than usize.
                 let i = x as i32 as usize;

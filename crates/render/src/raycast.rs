@@ -349,8 +349,10 @@ fn march(
     let mut vis_node = usize::MAX;
     let mut vcell = [i32::MIN; 3];
     let mut v = [0u16; 8];
+    let mut vf = [0f32; 8];
     let mut range = (0u16, 0u16);
-    let mut range_invisible = false;
+    // Brick-local coordinates of `vcell`.
+    let mut lu = [0usize; 3];
     // Where sample `ray.k` lies, when a jump already located it.
     let mut located: Option<Located> = None;
     loop {
@@ -363,61 +365,63 @@ fn march(
             Some(l) => l,
             None => k.locate(&r, ray.k),
         };
-        let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
-        // Outside this brick when any local coordinate is outside 0..32.
-        if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
-            let cb = brick_of(cell, plan.brick_counts);
-            if skip_bricks && !plan.class.brick_visible(cb) {
-                // The ray is in a transparent brick: jump to where it leaves it.
-                let (n, l) = jump(k, ray, cell, BRICK_SHIFT as u32);
-                c.skipped_brick += n;
-                located = l;
-                continue;
-            }
-            return;
-        }
-        let lu = local.map(|v| v as usize);
-        if skip_octree {
-            let (node, transparent) = transparent_node(&nodes, lu);
-            if node != vis_node {
-                if let Some(shift) = transparent {
-                    // Jump out of the largest transparent node holding the sample.
-                    let (n, l) = jump(k, ray, cell, shift);
-                    c.skipped_octree += n;
+        // A sample in the cell whose corners are loaded passed every test below already (an invisible cell
+        // is left by a jump, and a ray does not come back to a cell): straight to classification.
+        if cell != vcell {
+            let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
+            // Outside this brick when any local coordinate is outside 0..32.
+            if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
+                let cb = brick_of(cell, plan.brick_counts);
+                if skip_bricks && !plan.class.brick_visible(cb) {
+                    // The ray is in a transparent brick: jump to where it leaves it.
+                    let (n, l) = jump(k, ray, cell, BRICK_SHIFT as u32);
+                    c.skipped_brick += n;
                     located = l;
                     continue;
                 }
-                vis_node = node;
+                return;
             }
-        }
-        let cell_index = (lu[2] * BRICK + lu[1]) * BRICK + lu[0];
-        if let Some(bits) = cic_bits {
-            if Cic::bit(bits, cell_index) {
-                // Known-invisible cell: jump out of it with one bit test.
-                let (n, l) = jump(k, ray, cell, 0);
-                c.skipped_cic += n;
-                located = l;
-                continue;
+            lu = local.map(|v| v as usize);
+            if skip_octree {
+                let (node, transparent) = transparent_node(&nodes, lu);
+                if node != vis_node {
+                    if let Some(shift) = transparent {
+                        // Jump out of the largest transparent node holding the sample.
+                        let (n, l) = jump(k, ray, cell, shift);
+                        c.skipped_octree += n;
+                        located = l;
+                        continue;
+                    }
+                    vis_node = node;
+                }
             }
-        }
-        if cell != vcell {
-            v = k.corners(cell);
-            range = corner_range(&v);
-            range_invisible = k.lut.table.invisible(range.0, range.1);
-            vcell = cell;
-        }
-        if range_invisible {
+            let cell_index = (lu[2] * BRICK + lu[1]) * BRICK + lu[0];
             if let Some(bits) = cic_bits {
-                Cic::set_bit(bits, cell_index);
-                c.cic_marked += 1;
-                let (n, l) = jump(k, ray, cell, 0);
-                c.skipped_cic += n;
-                located = l;
-                continue;
+                if Cic::bit(bits, cell_index) {
+                    // Known-invisible cell: jump out of it with one bit test.
+                    let (n, l) = jump(k, ray, cell, 0);
+                    c.skipped_cic += n;
+                    located = l;
+                    continue;
+                }
+            }
+            v = k.corners(cell);
+            vf = v.map(|c| c as f32);
+            range = corner_range(&v);
+            vcell = cell;
+            if k.lut.table.invisible(range.0, range.1) {
+                if let Some(bits) = cic_bits {
+                    Cic::set_bit(bits, cell_index);
+                    c.cic_marked += 1;
+                    let (n, l) = jump(k, ray, cell, 0);
+                    c.skipped_cic += n;
+                    located = l;
+                    continue;
+                }
             }
         }
         c.samples_taken += 1;
-        if let Some((a, rgb)) = k.classify_in_range(&v, range, f) {
+        if let Some((a, rgb)) = k.classify_in_range(&v, &vf, range, f) {
             c.samples_visible += 1;
             let rgb = match &k.shade {
                 Some(sp) => {
