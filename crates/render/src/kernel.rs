@@ -55,7 +55,9 @@ pub(crate) struct Kernel<'a> {
     /// `1e30` (voxels) on axes the ray runs parallel to, else 0: added to that axis' exit distance.
     pub no_exit: [f32; 3],
     /// 1 where `dir` is positive, else 0: which face of a box the ray leaves by.
-    pub far: [f32; 3],
+    pub far: [i32; 3],
+    /// `inv_dir / step` (0 where the ray runs parallel): a face coordinate, voxels, to samples.
+    pub exit_a: [f32; 3],
     /// `1 / step`.
     pub inv_step: f32,
     /// One step along the ray, `dir · step`, in fixed-point units ([`FIX_SHIFT`]).
@@ -74,21 +76,22 @@ pub(crate) fn fixed_step(dir: [f32; 3], step: f32) -> [i64; 3] {
     dir.map(|d| (d as f64 * step as f64 * FIX_ONE).round() as i64)
 }
 
-/// A ray: its origin, the lattice `t_k = t0 + (k + j)·step`, and how many samples lie in the volume.
+/// A ray: the lattice `t_k = t0 + (k + j)·step` (positions in fixed point), and how many samples lie in the
+/// volume.
 ///
 /// # Invariants
 /// Every sample `k < k_end` lies in the sampled box: `0 ≤ p0 + k·d_fix ≤ (n − 1)·2^FIX_SHIFT` on each axis
 /// (checked in integers by [`Kernel::setup`]), so [`Kernel::locate`] needs no clamping.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RaySetup {
-    /// Origin, voxels (approximate geometry of skips only).
-    pub o: [f32; 3],
     /// Ray parameter of the lattice origin, voxels.
     pub t0: f32,
-    pub j: f32,
     pub k_end: u32,
     /// Position of sample 0, fixed point.
     pub p0: [i64; 3],
+    /// Per axis, the lattice index where the ray crosses coordinate `x` is `x · exit_a − exit_b`
+    /// (`−1e30` on axes the ray runs parallel to: never the nearest face).
+    pub exit_b: [f32; 3],
 }
 
 impl Kernel<'_> {
@@ -140,12 +143,18 @@ impl Kernel<'_> {
         if k_end == 0 {
             return None;
         }
+        let exit_b = std::array::from_fn(|i| {
+            if self.no_exit[i] != 0.0 {
+                -1e30
+            } else {
+                (o[i] * self.inv_dir[i] + t0) * self.inv_step + j
+            }
+        });
         Some(RaySetup {
-            o,
             t0,
-            j,
             k_end,
             p0,
+            exit_b,
         })
     }
 
@@ -216,7 +225,7 @@ impl Kernel<'_> {
         match lut.mode {
             ClassifyMode::Post => {
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
-                let s = trilerp(vf, f).clamp(mn as f32, mx as f32);
+                let s = trilerp(vf, f).max(mn as f32).min(mx as f32);
                 let x = s - lut.lo as f32;
                 // x ≥ 0 (s is at least the corners' minimum); through i32, a cheaper conversion than usize.
                 let i = x as i32 as usize;
@@ -270,13 +279,7 @@ impl Kernel<'_> {
 
     /// Shades `rgb` with the gradient interpolated from the eight corner gradients.
     #[inline(always)]
-    pub fn shade(
-        &self,
-        s: &ShadeParams,
-        rgb: [f32; 3],
-        g8: &[Grad; 8],
-        f: [f32; 3],
-    ) -> [f32; 3] {
+    pub fn shade(&self, s: &ShadeParams, rgb: [f32; 3], g8: &[Grad; 8], f: [f32; 3]) -> [f32; 3] {
         let g = trilerp4(g8, f);
         let n = &s.n;
         let w = [
@@ -350,7 +353,8 @@ pub(crate) type Grad = [f32; 4];
 /// [`trilerp`] of four-lane corner values (the same operations per lane, so the same results).
 #[inline(always)]
 pub(crate) fn trilerp4(v: &[Grad; 8], f: [f32; 3]) -> Grad {
-    let lerp = |a: Grad, b: Grad, t: f32| -> Grad { std::array::from_fn(|i| a[i] + (b[i] - a[i]) * t) };
+    let lerp =
+        |a: Grad, b: Grad, t: f32| -> Grad { std::array::from_fn(|i| a[i] + (b[i] - a[i]) * t) };
     let x00 = lerp(v[0], v[1], f[0]);
     let x10 = lerp(v[2], v[3], f[0]);
     let x01 = lerp(v[4], v[5], f[0]);

@@ -364,7 +364,14 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 }
             }),
             no_exit: frame.dir.map(|v| if v as f32 == 0.0 { 1e30 } else { 0.0 }),
-            far: frame.dir.map(|v| if v > 0.0 { 1.0 } else { 0.0 }),
+            far: frame.dir.map(|v| (v > 0.0) as i32),
+            exit_a: frame.dir.map(|v| {
+                if v as f32 == 0.0 {
+                    0.0
+                } else {
+                    (1.0 / v) as f32 / state.lut.step
+                }
+            }),
             inv_step: 1.0 / state.lut.step,
             d_fix: kernel::fixed_step(frame.dir.map(|v| v as f32), state.lut.step),
         };

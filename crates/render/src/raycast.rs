@@ -93,6 +93,7 @@ pub(crate) fn render(
     let (w, h) = (frame.width, frame.height);
     let tiles_x = w.div_ceil(tile);
     let tiles: Vec<usize> = (0..tiles_x * h.div_ceil(tile)).collect();
+    let tile_fn = tile_renderer(opts);
     let results: Vec<(usize, Vec<[f32; 4]>, Counters)> = tiles
         .par_iter()
         .map_init(
@@ -109,7 +110,7 @@ pub(crate) fn render(
                     x1: (((t % tiles_x) + 1) * tile).min(w) as i32 - 1,
                     y1: (((t / tiles_x) + 1) * tile).min(h) as i32 - 1,
                 };
-                let px = render_tile(k, frame, plan, opts, s, rect);
+                let px = tile_fn(k, frame, plan, opts, s, rect);
                 (t, px, std::mem::take(&mut s.counters))
             },
         )
@@ -127,7 +128,7 @@ pub(crate) fn render(
     out
 }
 
-fn render_tile(
+fn render_tile<const SKIP: u8, const GC: u8>(
     k: &Kernel,
     frame: &RayFrame,
     plan: &FramePlan,
@@ -147,11 +148,10 @@ fn render_tile(
                 .unwrap_or(0.0);
             let mut ray = Ray {
                 setup: RaySetup {
-                    o: [0.0; 3],
                     t0: 0.0,
-                    j,
                     k_end: 0,
                     p0: [0; 3],
+                    exit_b: [0.0; 3],
                 },
                 k: 0,
                 acc: [0.0; 4],
@@ -212,7 +212,7 @@ fn render_tile(
                 continue;
             }
             s.counters.march_calls += 1;
-            march(k, plan, opts, ray, b, base, &mut s.cache, &mut s.counters);
+            march::<SKIP, GC>(k, plan, ray, b, base, &mut s.cache, &mut s.counters);
         }
         let rays = &s.rays;
         s.live.retain(|&i| !rays[i as usize].done);
@@ -230,17 +230,11 @@ fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
 /// the last sample index `k` with `t_k < t_exit`, so every sample skipped before it lies at least one step
 /// inside the box (a margin far larger than the rounding of positions).
 fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
-    let edge = (1u32 << shift) as f32;
-    let t_axis = |i: usize| {
-        let lo = ((c[i] >> shift) << shift) as f32;
-        // The far face of the box along the ray: +edge when travelling up the axis; an axis the ray runs
-        // parallel to contributes `no_exit` (never the nearest face).
-        let bound = lo + edge * k.far[i];
-        (bound - r.o[i]) * k.inv_dir[i] + k.no_exit[i]
-    };
-    let t_exit = t_axis(0).min(t_axis(1)).min(t_axis(2));
+    // Per axis, the lattice index of the box's far face along the ray: the face above the box when
+    // travelling up the axis, the one below otherwise.
+    let at = |i: usize| (((c[i] >> shift) + k.far[i]) << shift) as f32 * k.exit_a[i] - r.exit_b[i];
+    let x = at(0).min(at(1)).min(at(2));
     // ceil without a libm call: truncate, then round up what was cut off.
-    let x = (t_exit - r.t0) * k.inv_step - r.j;
     let i = x as i32 as i64;
     i + ((i as f32) < x) as i64 - 1
 }
@@ -319,29 +313,63 @@ const NODE_SPREAD: [usize; 32] = {
     t
 };
 
+/// [`march`]'s `SKIP` values: [`Skip`] as a number, each mode adding to the one before.
+const SKIP_NONE: u8 = 0;
+const SKIP_BRICKS: u8 = 1;
+const SKIP_OCTREE: u8 = 2;
+const SKIP_ALL: u8 = 3;
+/// [`march`]'s `GC` values: [`GradientCache`] as a number.
+const GC_NONE: u8 = 0;
+const GC_CELL: u8 = 1;
+const GC_BRICK: u8 = 2;
+
+/// [`render_tile`] for the modes of `opts`.
+type TileFn =
+    fn(&Kernel, &RayFrame, &FramePlan, &RenderOptions, &mut Scratch, Rect) -> Vec<[f32; 4]>;
+
+fn tile_renderer(opts: &RenderOptions) -> TileFn {
+    macro_rules! pick {
+        ($s:expr) => {
+            match opts.gradient_cache {
+                GradientCache::None => render_tile::<$s, GC_NONE> as TileFn,
+                GradientCache::Cell => render_tile::<$s, GC_CELL>,
+                GradientCache::Brick => render_tile::<$s, GC_BRICK>,
+            }
+        };
+    }
+    match opts.skip {
+        Skip::None => pick!(SKIP_NONE),
+        Skip::Bricks => pick!(SKIP_BRICKS),
+        Skip::Octree => pick!(SKIP_OCTREE),
+        Skip::All => pick!(SKIP_ALL),
+    }
+}
+
 /// Advances `ray` through brick `b` until it leaves the brick, terminates or ends: samples taken, or skipped
 /// by transparent bricks, octree nodes and CIC cells.
 ///
 /// Per ray it remembers the last level-2 node found visible (not tested again while the ray stays in it) and
 /// the last cell's corner values and range (samples in the same cell reuse them); both are exact, so every
 /// sample taken computes what the reference renderer computes for it.
-#[allow(clippy::too_many_arguments)]
+///
+/// `SKIP` and `GC` are the skipping and gradient-cache modes as constants ([`tile_renderer`]), so that each
+/// combination compiles to a loop holding only its own tests.
 #[inline(always)]
-fn march(
+fn march<const SKIP: u8, const GC: u8>(
     k: &Kernel,
     plan: &FramePlan,
-    opts: &RenderOptions,
     ray: &mut Ray,
     b: usize,
     base: [i32; 3],
     cache: &mut BrickGradientCache,
     c: &mut Counters,
 ) {
-    let skip_bricks = opts.skip != Skip::None;
-    let skip_octree = matches!(opts.skip, Skip::Octree | Skip::All);
-    let cic_bits = match opts.skip {
-        Skip::All => plan.cic.brick_bits(b),
-        _ => None,
+    let skip_bricks = SKIP >= SKIP_BRICKS;
+    let skip_octree = SKIP >= SKIP_OCTREE;
+    let cic_bits = if SKIP == SKIP_ALL {
+        plan.cic.brick_bits(b)
+    } else {
+        None
     };
     let nodes = plan.class.brick_nodes(b);
     debug_assert_eq!(cache.base, base);
@@ -425,14 +453,14 @@ fn march(
             c.samples_visible += 1;
             let rgb = match &k.shade {
                 Some(sp) => {
-                    match opts.gradient_cache {
-                        GradientCache::None => {
+                    match GC {
+                        GC_NONE => {
                             for (i, g) in ray.g8.iter_mut().enumerate() {
                                 *g = k.gradient(cell, i);
                             }
                             c.gradients_computed += 8;
                         }
-                        GradientCache::Cell => {
+                        GC_CELL => {
                             if cell != ray.last_cell {
                                 for (i, g) in ray.g8.iter_mut().enumerate() {
                                     *g = k.gradient(cell, i);
@@ -443,8 +471,8 @@ fn march(
                                 c.gradients_cached += 8;
                             }
                         }
-                        GradientCache::Brick if cell == ray.last_cell => c.gradients_cached += 8,
-                        GradientCache::Brick => {
+                        _ if cell == ray.last_cell => c.gradients_cached += 8,
+                        _ => {
                             ray.last_cell = cell;
                             let idx0 = (lu[2] * CACHE_EDGE + lu[1]) * CACHE_EDGE + lu[0];
                             let generation = cache.generation;
@@ -531,7 +559,10 @@ mod tests {
                             cache.gens[i] = cache.generation;
                         }
                         assert_eq!(
-                            cache.grads[i][..3].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                            cache.grads[i][..3]
+                                .iter()
+                                .map(|v| v.to_bits())
+                                .collect::<Vec<_>>(),
                             direct.map(f32::to_bits)
                         );
                     }
