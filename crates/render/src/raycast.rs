@@ -220,6 +220,12 @@ fn render_tile<const SKIP: u8, const GC: u8>(
     s.rays.iter().map(|r| r.acc).collect()
 }
 
+/// `a == b` for cells, as one test (the array comparison branches per element).
+#[inline(always)]
+fn same_cell(a: [i32; 3], b: [i32; 3]) -> bool {
+    ((a[0] ^ b[0]) | (a[1] ^ b[1]) | (a[2] ^ b[2])) == 0
+}
+
 #[inline]
 fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
     let b = c.map(|v| (v as usize) >> BRICK_SHIFT);
@@ -395,7 +401,7 @@ fn march<const SKIP: u8, const GC: u8>(
         };
         // A sample in the cell whose corners are loaded passed every test below already (an invisible cell
         // is left by a jump, and a ray does not come back to a cell): straight to classification.
-        if cell != vcell {
+        if !same_cell(cell, vcell) {
             let local = [cell[0] - base[0], cell[1] - base[1], cell[2] - base[2]];
             // Outside this brick when any local coordinate is outside 0..32.
             if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
@@ -461,7 +467,7 @@ fn march<const SKIP: u8, const GC: u8>(
                             c.gradients_computed += 8;
                         }
                         GC_CELL => {
-                            if cell != ray.last_cell {
+                            if !same_cell(cell, ray.last_cell) {
                                 for (i, g) in ray.g8.iter_mut().enumerate() {
                                     *g = k.gradient(cell, i);
                                 }
@@ -471,7 +477,7 @@ fn march<const SKIP: u8, const GC: u8>(
                                 c.gradients_cached += 8;
                             }
                         }
-                        _ if cell == ray.last_cell => c.gradients_cached += 8,
+                        _ if same_cell(cell, ray.last_cell) => c.gradients_cached += 8,
                         _ => {
                             ray.last_cell = cell;
                             let idx0 = (lu[2] * CACHE_EDGE + lu[1]) * CACHE_EDGE + lu[0];
