@@ -372,3 +372,85 @@ pub(crate) fn jitter(px: usize, py: usize, seed: u64) -> f32 {
     x ^= x >> 27;
     (x >> 40) as f32 / (1u64 << 24) as f32
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tf::TransferFunction;
+
+    /// Fixed-point lattice (issue #2, session 3): every sample `setup` admits lies inside the sampled box
+    /// exactly, its weights are in `[0, 1]`, and it is within rounding of the float formula
+    /// `o + dir · (t0 + (k + j) · step)`; rays along and across axes, grazing faces and corners included.
+    #[test]
+    fn fixed_point_samples_lie_inside_and_on_the_float_lattice() {
+        let v = brickcast_testing::volume_from_fn([37, 20, 9], |x, y, z| x + y + z);
+        let addr = Addressing::new(v.bricks());
+        let tf = TransferFunction::preset("ct-bone").unwrap();
+        let lut = Lut::new(&tf, &v, 0.5, ClassifyMode::Post, |_| 0);
+        let dims = [37, 20, 9];
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut checked = 0;
+        for case in 0..400 {
+            let step = [0.5f32, 1.0, 0.125, 0.3][case % 4];
+            let mut d = match case % 5 {
+                0 => [1.0, 0.0, 0.0],
+                1 => [0.0, -1.0, 0.0],
+                2 => [1.0, 1.0, 1.0],
+                _ => [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5],
+            };
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            d = d.map(|c: f64| c / n);
+            let dir = d.map(|c| c as f32);
+            let k = Kernel {
+                data: v.bricks().data(),
+                addr: &addr,
+                dims,
+                lut: &lut,
+                filter: GradientFilter::Central,
+                shade: None,
+                step,
+                ert: 0.99,
+                dir,
+                inv_dir: dir.map(|c| if c == 0.0 { 0.0 } else { 1.0 / c }),
+                no_exit: dir.map(|c| if c == 0.0 { 1e30 } else { 0.0 }),
+                far: dir.map(|c| (c > 0.0) as i32),
+                exit_a: dir.map(|c| if c == 0.0 { 0.0 } else { 1.0 / c / step }),
+                inv_step: 1.0 / step,
+                d_fix: fixed_step(dir, step),
+            };
+            // Origins 50 voxels back from points in and around the box (integer points graze faces).
+            let target = if case % 3 == 0 {
+                [0, 1, 2].map(|i| (rnd() * dims[i] as f64).floor())
+            } else {
+                [0, 1, 2].map(|i| rnd() * (dims[i] + 2) as f64 - 1.0)
+            };
+            let origin = [0, 1, 2].map(|i| target[i] - 50.0 * d[i]);
+            let j = if case % 2 == 0 { 0.0 } else { rnd() as f32 };
+            let Some(r) = k.setup(origin, j) else {
+                continue;
+            };
+            for s in [0, r.k_end / 3, r.k_end / 2, r.k_end - 1] {
+                let (c, f) = k.locate(&r, s);
+                let t = r.t0 as f64 + (s as f64 + j as f64) * step as f64;
+                for i in 0..3 {
+                    assert!(c[i] >= 0 && c[i] < dims[i], "case {case}: cell {c:?}");
+                    assert!((0.0..=1.0).contains(&f[i]), "case {case}: weight {f:?}");
+                    let p = origin[i] as f32 as f64 + dir[i] as f64 * t;
+                    let got = c[i] as f64 + f[i] as f64;
+                    assert!(
+                        (got - p).abs() < 1e-3,
+                        "case {case}, sample {s}: {got} vs {p}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked > 400, "only {checked} samples checked");
+    }
+}
