@@ -9,6 +9,7 @@
 use crate::stats::node_origin;
 use crate::{Classification, NodeState};
 use brickcast_volume::BRICK;
+use rayon::prelude::*;
 
 /// Dilation of every footprint, in pixels: absorbs the rounding of template translation.
 pub const EPS_PIXELS: f64 = 1e-3;
@@ -218,6 +219,48 @@ pub fn project(
     stats
 }
 
+/// [`project`] on all threads of the current rayon pool: the bricks are split into chunks, each projected into
+/// its own buffer, and the buffers merged by taking the smaller depth per pixel. The minimum does not depend on
+/// the order of the splats, so the buffer equals the one [`project`] fills, whatever the thread count.
+pub fn project_parallel(
+    class: &Classification,
+    brick_counts: [usize; 3],
+    bricks: &[usize],
+    proj: &Projection,
+    width: usize,
+    height: usize,
+) -> (ZBuffer, ProjectionStats) {
+    // One chunk per thread: every chunk costs a buffer to clear and to merge.
+    let threads = rayon::current_num_threads().max(1);
+    if threads == 1 {
+        let mut z = ZBuffer::new(width, height);
+        let stats = project(class, brick_counts, bricks.iter().copied(), proj, &mut z);
+        return (z, stats);
+    }
+    let chunk = bricks.len().div_ceil(threads).max(1);
+    let merge = |(mut a, sa): (ZBuffer, ProjectionStats), (b, sb): (ZBuffer, ProjectionStats)| {
+        for (x, y) in a.depth.iter_mut().zip(&b.depth) {
+            if *y < *x {
+                *x = *y;
+            }
+        }
+        let mut stats = sa;
+        for (s, t) in stats.splats.iter_mut().zip(sb.splats) {
+            *s += t;
+        }
+        (a, stats)
+    };
+    bricks
+        .par_chunks(chunk)
+        .map(|c| {
+            let mut z = ZBuffer::new(width, height);
+            let stats = project(class, brick_counts, c.iter().copied(), proj, &mut z);
+            (z, stats)
+        })
+        .reduce_with(merge)
+        .unwrap_or_else(|| (ZBuffer::new(width, height), ProjectionStats::default()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,6 +269,58 @@ mod tests {
         Projection {
             m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]],
             c: [300.3, 400.7, 2.0],
+        }
+    }
+
+    /// The parallel projection fills exactly the buffer of the serial one, on any number of threads.
+    #[test]
+    fn parallel_projection_equals_serial() {
+        use crate::stats::BrickStats;
+        use crate::{ClassifyMode, OpacityTable};
+        let dims = [150, 90, 70];
+        let v = brickcast_testing::volume_from_fn(dims, |x, y, z| {
+            let r = ((x - 70.0).powi(2) + (y - 40.0).powi(2) + (z - 30.0).powi(2)).sqrt();
+            if (20.0..24.0).contains(&r) || (x as i32 * 7 + y as i32 * 3 + z as i32) % 97 == 0 {
+                3000.0
+            } else {
+                100.0
+            }
+        });
+        let s = BrickStats::build(v.bricks());
+        let (lo, hi) = s.stored_range();
+        let alpha: Vec<f32> = (lo..=hi)
+            .map(|x| if x >= 1000 { 0.5 } else { 0.0 })
+            .collect();
+        let c = crate::Classification::new(
+            &s,
+            &OpacityTable::new(lo, &alpha, |_| 0),
+            ClassifyMode::Post,
+        );
+        let counts = v.bricks().brick_counts();
+        let bricks: Vec<usize> = (0..v.bricks().brick_count()).collect();
+        let p = Projection {
+            m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]],
+            c: [60.3, 120.7, 2.0],
+        };
+        let (w, h) = (230, 190);
+        let mut serial = ZBuffer::new(w, h);
+        let st = project(&c, counts, bricks.iter().copied(), &p, &mut serial);
+        assert!(st.splats.iter().sum::<u64>() > 100, "{st:?}");
+        assert!(serial.depth.iter().any(|d| d.is_finite()));
+        for threads in [1, 2, 3, 8] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (par, sp) = pool.install(|| project_parallel(&c, counts, &bricks, &p, w, h));
+            assert_eq!(sp.splats, st.splats, "{threads} threads");
+            assert!(
+                par.depth
+                    .iter()
+                    .zip(&serial.depth)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{threads} threads"
+            );
         }
     }
 

@@ -3,6 +3,7 @@
 //! same functions in the same order for every sample they do not skip, which is what makes their images equal.
 
 use crate::gradient::{gradient_at_dims, GradientFilter};
+use crate::simd::F4;
 use crate::tf::Lut;
 use brickcast_accel::ClassifyMode;
 use brickcast_volume::Addressing;
@@ -10,8 +11,9 @@ use brickcast_volume::Addressing;
 /// Shading parameters in the gradient's space.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct ShadeParams {
-    /// Voxel-index gradient to patient-space normal.
-    pub n: [[f32; 3]; 3],
+    /// Voxel-index gradient to patient-space normal, by columns: lane `i` of `ncol[j]` is row `i`, column `j`
+    /// (lane 3 zero), so that the product is three four-lane multiply-adds on the four-lane gradient.
+    pub ncol: [F4; 3],
     /// Unit vector towards the light (the viewer).
     pub light: [f32; 3],
     pub ka: f32,
@@ -280,13 +282,20 @@ impl Kernel<'_> {
     /// Shades `rgb` with the gradient interpolated from the eight corner gradients.
     #[inline(always)]
     pub fn shade(&self, s: &ShadeParams, rgb: [f32; 3], g8: &[Grad; 8], f: [f32; 3]) -> [f32; 3] {
-        let g = trilerp4(g8, f);
-        let n = &s.n;
-        let w = [
-            n[0][0] * g[0] + n[0][1] * g[1] + n[0][2] * g[2],
-            n[1][0] * g[0] + n[1][1] * g[1] + n[1][2] * g[2],
-            n[2][0] * g[0] + n[2][1] * g[1] + n[2][2] * g[2],
-        ];
+        self.shade_gradient(s, rgb, trilerp4(g8, f))
+    }
+
+    /// Shades `rgb` with the (interpolated) gradient `g`.
+    #[inline(always)]
+    pub fn shade_gradient(&self, s: &ShadeParams, rgb: [f32; 3], g: F4) -> [f32; 3] {
+        let n = &s.ncol;
+        // Per row i: (n[i][0]·g0 + n[i][1]·g1) + n[i][2]·g2.
+        let w = n[2]
+            .mul_add(
+                g.broadcast::<2>(),
+                n[1].mul_add(g.broadcast::<1>(), n[0].mul(g.broadcast::<0>())),
+            )
+            .to_array();
         let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
         if len2 < 1e-12 {
             // No surface orientation: lit as if facing the light, without highlight.
@@ -294,9 +303,9 @@ impl Kernel<'_> {
             return rgb.map(|c| c * k);
         }
         // Two-sided: gradients point into denser tissue, away from the viewer on front faces.
-        let ndl = ((w[0] * s.light[0] + w[1] * s.light[1] + w[2] * s.light[2]) / len2.sqrt())
-            .abs()
-            .min(1.0);
+        let ndl = ((w[0] * s.light[0] + w[1] * s.light[1] + w[2] * s.light[2]) / len2.sqrt()).abs();
+        // A plain comparison: ndl is never NaN (len2 is positive).
+        let ndl = if ndl > 1.0 { 1.0 } else { ndl };
         let diffuse = s.ka + s.kd * ndl;
         // Headlight: the half vector is the light direction, so N·H = N·L.
         let x = ndl * SPEC_STEPS as f32;
@@ -352,16 +361,21 @@ pub(crate) type Grad = [f32; 4];
 
 /// [`trilerp`] of four-lane corner values (the same operations per lane, so the same results).
 #[inline(always)]
-pub(crate) fn trilerp4(v: &[Grad; 8], f: [f32; 3]) -> Grad {
-    let lerp =
-        |a: Grad, b: Grad, t: f32| -> Grad { std::array::from_fn(|i| a[i] + (b[i] - a[i]) * t) };
-    let x00 = lerp(v[0], v[1], f[0]);
-    let x10 = lerp(v[2], v[3], f[0]);
-    let x01 = lerp(v[4], v[5], f[0]);
-    let x11 = lerp(v[6], v[7], f[0]);
-    let y0 = lerp(x00, x10, f[1]);
-    let y1 = lerp(x01, x11, f[1]);
-    lerp(y0, y1, f[2])
+pub(crate) fn trilerp4(v: &[Grad; 8], f: [f32; 3]) -> F4 {
+    trilerp4_with(|i| F4::load(&v[i]), f)
+}
+
+/// [`trilerp4`] of the corner values `v(0) .. v(7)`, read where they lie (no copy into an array first).
+#[inline(always)]
+pub(crate) fn trilerp4_with(v: impl Fn(usize) -> F4, f: [f32; 3]) -> F4 {
+    let [fx, fy, fz] = f.map(F4::splat);
+    let x00 = v(0).lerp(v(1), fx);
+    let x10 = v(2).lerp(v(3), fx);
+    let x01 = v(4).lerp(v(5), fx);
+    let x11 = v(6).lerp(v(7), fx);
+    let y0 = x00.lerp(x10, fy);
+    let y1 = x01.lerp(x11, fy);
+    y0.lerp(y1, fz)
 }
 
 /// Jitter of pixel `(px, py)` in `[0, 1)`: a hash of the pixel and the seed, independent of threads.

@@ -20,14 +20,16 @@ pub mod gradient;
 mod kernel;
 mod raycast;
 mod reference;
+mod simd;
 pub mod tf;
 
-use brickcast_accel::projection::{self, ZBuffer};
+use brickcast_accel::projection;
 use brickcast_accel::{order, AccelBytes, BrickStats, Cic, Classification, ClassifyMode};
 use brickcast_volume::{Addressing, Volume, BRICK};
 pub use camera::{Camera, RayFrame, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{Kernel, ShadeParams};
+use simd::F4;
 use std::collections::HashMap;
 use std::ops::Deref;
 use std::sync::{Arc, Mutex};
@@ -118,6 +120,8 @@ pub struct Counters {
     pub skipped_octree: u64,
     /// Samples skipped by the cell invisibility cache (including the test that set a bit).
     pub skipped_cic: u64,
+    /// Jumps out of transparent bricks, octree nodes and CIC cells (diagnostic).
+    pub jumps: [u64; 3],
     /// CIC bits set in this frame.
     pub cic_marked: u64,
     /// Gradients computed at grid points.
@@ -144,6 +148,9 @@ impl Counters {
         self.samples_visible += o.samples_visible;
         self.skipped_brick += o.skipped_brick;
         self.skipped_projection += o.skipped_projection;
+        for i in 0..3 {
+            self.jumps[i] += o.jumps[i];
+        }
         self.skipped_octree += o.skipped_octree;
         self.skipped_cic += o.skipped_cic;
         self.cic_marked += o.cic_marked;
@@ -325,6 +332,14 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             .clone()
     }
 
+    /// Runs `f` on a pool of `threads` threads, or on the current pool when `None`.
+    fn on_threads<R: Send>(&self, threads: Option<usize>, f: impl FnOnce() -> R + Send) -> R {
+        match threads {
+            Some(n) => self.pool(n.max(1)).install(f),
+            None => f(),
+        }
+    }
+
     /// Renders one frame.
     ///
     /// # Panics
@@ -339,7 +354,10 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         let dims = self.volume.dims().map(|d| d as i32);
         let f32m = |m: [[f64; 3]; 3]| m.map(|r| r.map(|v| v as f32));
         let shade = opts.shading.then(|| ShadeParams {
-            n: f32m(frame.normal_from_gradient.m),
+            ncol: {
+                let m = f32m(frame.normal_from_gradient.m);
+                std::array::from_fn(|j| F4::load(&[m[0][j], m[1][j], m[2][j], 0.0]))
+            },
             light: frame.light.map(|v| v as f32),
             ka: state.lut.shading.ambient,
             kd: state.lut.shading.diffuse,
@@ -408,15 +426,18 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 })
                 .collect();
             let zbuf = matches!(opts.skip, Skip::Octree | Skip::All).then(|| {
-                let mut z = ZBuffer::new(w, h);
-                projection::project(
-                    &state.class,
-                    counts,
-                    bricks.iter().map(|b| b.0 as usize),
-                    &frame.projection,
-                    &mut z,
-                );
-                z
+                let ids: Vec<usize> = bricks.iter().map(|b| b.0 as usize).collect();
+                self.on_threads(opts.threads, || {
+                    projection::project_parallel(
+                        &state.class,
+                        counts,
+                        &ids,
+                        &frame.projection,
+                        w,
+                        h,
+                    )
+                    .0
+                })
             });
             let plan = raycast::FramePlan {
                 bricks,
@@ -427,12 +448,9 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             };
             counters.prerender_s = t_pre.elapsed().as_secs_f64();
             let t = Instant::now();
-            let px = match opts.threads {
-                Some(n) => self
-                    .pool(n.max(1))
-                    .install(|| raycast::render(&kernel, &frame, &plan, opts, &mut counters)),
-                None => raycast::render(&kernel, &frame, &plan, opts, &mut counters),
-            };
+            let px = self.on_threads(opts.threads, || {
+                raycast::render(&kernel, &frame, &plan, opts, &mut counters)
+            });
             counters.render_s = t.elapsed().as_secs_f64();
             px
         };

@@ -2,7 +2,8 @@
 //! rays advanced through a brick before the next (image-order rays, object-order processing).
 
 use crate::camera::RayFrame;
-use crate::kernel::{corner_range, jitter, Grad, Kernel, RaySetup};
+use crate::kernel::{corner_range, jitter, trilerp4, trilerp4_with, Grad, Kernel, RaySetup};
+use crate::simd::F4;
 use crate::{Counters, GradientCache, RenderOptions, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::{BrickNodes, Cic, Classification};
@@ -232,17 +233,40 @@ fn brick_of(c: [i32; 3], counts: [usize; 3]) -> usize {
     (b[2] * counts[1] + b[1]) * counts[0] + b[0]
 }
 
-/// The sample index just before the ray leaves the aligned box of edge `2^shift` cells that holds cell `c`:
-/// the last sample index `k` with `t_k < t_exit`, so every sample skipped before it lies at least one step
-/// inside the box (a margin far larger than the rounding of positions).
-fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32) -> i64 {
+/// Largest sample count for which [`exit_k`] rounds with [`ROUND_MAGIC`] (`2^22`: the trick is exact below it).
+const ROUND_LIMIT: u32 = 1 << 22;
+/// `1.5 · 2^23`: adding it to an `f32` of magnitude below `2^22` leaves the value rounded to the nearest integer
+/// in the low mantissa bits (the float→int conversion without the saturation tests of `as`).
+const ROUND_MAGIC: f32 = 12_582_912.0;
+
+/// Where a jump out of the aligned box of edge `2^shift` cells that holds cell `c` lands: the sample index
+/// nearest to where the ray leaves the box, clamped to `lo ..= k_end`. Every sample before the returned one
+/// lies at least half a step inside the box (a margin far larger than the rounding of positions), so it may
+/// be skipped untested; the returned one may lie on either side of the face and is tested by the caller.
+#[inline(always)]
+fn exit_k(k: &Kernel, r: &RaySetup, c: [i32; 3], shift: u32, lo: u32) -> u32 {
     // Per axis, the lattice index of the box's far face along the ray: the face above the box when
     // travelling up the axis, the one below otherwise.
     let at = |i: usize| (((c[i] >> shift) + k.far[i]) << shift) as f32 * k.exit_a[i] - r.exit_b[i];
-    let x = at(0).min(at(1)).min(at(2));
-    // ceil without a libm call: truncate, then round up what was cut off.
-    let i = x as i32 as i64;
-    i + ((i as f32) < x) as i64 - 1
+    // Plain comparisons: the distances are never NaN, so `f32::min`'s NaN handling is not needed.
+    let min = |a: f32, b: f32| if b < a { b } else { a };
+    nearest_index(min(min(at(0), at(1)), at(2)), lo, r.k_end)
+}
+
+/// The integer nearest to `x` (ties to even), clamped to `lo ..= hi`; `x` is not NaN.
+#[inline(always)]
+fn nearest_index(x: f32, lo: u32, hi: u32) -> u32 {
+    debug_assert!(lo <= hi && !x.is_nan());
+    if hi < ROUND_LIMIT {
+        // Clamped in f32 (exact: both bounds are below 2^22), then 0 ≤ x < 2^22: the nearest integer sits in
+        // the mantissa's low bits.
+        let x = if x < lo as f32 { lo as f32 } else { x };
+        let x = if x > hi as f32 { hi as f32 } else { x };
+        (x + ROUND_MAGIC).to_bits() - ROUND_MAGIC.to_bits()
+    } else {
+        // Bounds this large need not be exact in f32: clamp after rounding, in integers.
+        (x.round_ties_even() as i64).clamp(lo as i64, hi as i64) as u32
+    }
 }
 
 /// A sample's cell and its weights inside the cell, as [`Kernel::locate`] gives them.
@@ -251,23 +275,25 @@ type Located = ([i32; 3], [f32; 3]);
 /// Moves the ray past the aligned box of `2^shift` cells holding `cell` (at least one sample on); returns the
 /// number of samples skipped and, when known, where the new sample lies.
 ///
-/// Samples up to [`exit_k`] lie a step inside the box. The next one or two are located exactly as a sample
-/// locates itself and skipped too while their cell is in the box; the first found outside is returned, so
+/// Samples before [`exit_k`] lie half a step inside the box. The next one or two are located exactly as a
+/// sample locates itself and skipped too while their cell is in the box; the first found outside is returned, so
 /// that the caller does not locate it again.
 ///
 /// A single cell holds at most a few samples at steps of half a voxel or more: there the samples after the
 /// current one are simply located one by one (exact, and cheaper than intersecting the box).
 #[inline(always)]
-fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> (u64, Option<Located>) {
-    let r = &ray.setup;
+fn jump(
+    k: &Kernel,
+    r: &RaySetup,
+    at: &mut u32,
+    cell: [i32; 3],
+    shift: u32,
+) -> (u64, Option<Located>) {
     let (mut next, tries) = if shift == 0 && k.step >= 0.5 {
         // At most ⌈√3 / step⌉ + 1 samples lie in a cell.
-        (ray.k + 1, 5)
+        (*at + 1, 5)
     } else {
-        let e = exit_k(k, r, cell, shift)
-            .max(ray.k as i64 + 1)
-            .min(r.k_end as i64) as u32;
-        (e, 2)
+        (exit_k(k, r, cell, shift, *at + 1), 2)
     };
     let mut found = None;
     for _ in 0..tries {
@@ -282,9 +308,43 @@ fn jump(k: &Kernel, ray: &mut Ray, cell: [i32; 3], shift: u32) -> (u64, Option<L
         }
         next += 1;
     }
-    let skipped = (next - ray.k) as u64;
-    ray.k = next;
+    let skipped = (next - *at) as u64;
+    *at = next;
     (skipped, found)
+}
+
+/// Moves the ray out of the CIC-marked cell `cell` of the brick at `base` and on through every marked cell of
+/// that brick that follows it; returns where the first sample not skipped lies, when known.
+///
+/// A marked cell is invisible whatever octree node holds it, so the cells walked here need no other test:
+/// this is the loop of [`march`] reduced to the CIC bit (most invisible cells next to a visible one are
+/// followed by more of them).
+#[inline(always)]
+fn cic_walk(
+    k: &Kernel,
+    r: &RaySetup,
+    at: &mut u32,
+    mut cell: [i32; 3],
+    base: [i32; 3],
+    bits: &[std::sync::atomic::AtomicU32],
+    c: &mut Counters,
+) -> Option<Located> {
+    loop {
+        let (n, found) = jump(k, r, at, cell, 0);
+        c.skipped_cic += n;
+        c.jumps[2] += 1;
+        let loc = found?;
+        let local = [0, 1, 2].map(|i| loc.0[i] - base[i]);
+        if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
+            return Some(loc);
+        }
+        let lu = local.map(|v| v as usize);
+        if !Cic::bit(bits, (lu[2] * BRICK + lu[1]) * BRICK + lu[0]) {
+            return Some(loc);
+        }
+        // The sample lies in another marked cell: skipped too, the walk goes on from it.
+        cell = loc.0;
+    }
 }
 
 /// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`,
@@ -380,6 +440,9 @@ fn march<const SKIP: u8, const GC: u8>(
     let nodes = plan.class.brick_nodes(b);
     debug_assert_eq!(cache.base, base);
     let r = ray.setup;
+    // The ray's sample index and colour as locals for the loop, written back when it leaves the brick.
+    let mut at = ray.k;
+    let mut acc = ray.acc;
     let mut vis_node = usize::MAX;
     let mut vcell = [i32::MIN; 3];
     let mut v = [0u16; 8];
@@ -387,17 +450,16 @@ fn march<const SKIP: u8, const GC: u8>(
     let mut range = (0u16, 0u16);
     // Brick-local coordinates of `vcell`.
     let mut lu = [0usize; 3];
-    // Where sample `ray.k` lies, when a jump already located it.
+    // Where sample `at` lies, when a jump already located it.
     let mut located: Option<Located> = None;
-    loop {
+    let done = loop {
         c.iterations += 1;
-        if ray.k >= r.k_end {
-            ray.done = true;
-            return;
+        if at >= r.k_end {
+            break true;
         }
         let (cell, f) = match located.take() {
             Some(l) => l,
-            None => k.locate(&r, ray.k),
+            None => k.locate(&r, at),
         };
         // A sample in the cell whose corners are loaded passed every test below already (an invisible cell
         // is left by a jump, and a ray does not come back to a cell): straight to classification.
@@ -408,12 +470,13 @@ fn march<const SKIP: u8, const GC: u8>(
                 let cb = brick_of(cell, plan.brick_counts);
                 if skip_bricks && !plan.class.brick_visible(cb) {
                     // The ray is in a transparent brick: jump to where it leaves it.
-                    let (n, l) = jump(k, ray, cell, BRICK_SHIFT as u32);
+                    let (n, l) = jump(k, &r, &mut at, cell, BRICK_SHIFT as u32);
                     c.skipped_brick += n;
+                    c.jumps[0] += 1;
                     located = l;
                     continue;
                 }
-                return;
+                break false;
             }
             lu = local.map(|v| v as usize);
             if skip_octree {
@@ -421,8 +484,9 @@ fn march<const SKIP: u8, const GC: u8>(
                 if node != vis_node {
                     if let Some(shift) = transparent {
                         // Jump out of the largest transparent node holding the sample.
-                        let (n, l) = jump(k, ray, cell, shift);
+                        let (n, l) = jump(k, &r, &mut at, cell, shift);
                         c.skipped_octree += n;
+                        c.jumps[1] += 1;
                         located = l;
                         continue;
                     }
@@ -432,10 +496,8 @@ fn march<const SKIP: u8, const GC: u8>(
             let cell_index = (lu[2] * BRICK + lu[1]) * BRICK + lu[0];
             if let Some(bits) = cic_bits {
                 if Cic::bit(bits, cell_index) {
-                    // Known-invisible cell: jump out of it with one bit test.
-                    let (n, l) = jump(k, ray, cell, 0);
-                    c.skipped_cic += n;
-                    located = l;
+                    // Known-invisible cell: walk out of it, and on through the marked cells after it.
+                    located = cic_walk(k, &r, &mut at, cell, base, bits, c);
                     continue;
                 }
             }
@@ -447,9 +509,7 @@ fn march<const SKIP: u8, const GC: u8>(
                 if let Some(bits) = cic_bits {
                     Cic::set_bit(bits, cell_index);
                     c.cic_marked += 1;
-                    let (n, l) = jump(k, ray, cell, 0);
-                    c.skipped_cic += n;
-                    located = l;
+                    located = cic_walk(k, &r, &mut at, cell, base, bits, c);
                     continue;
                 }
             }
@@ -459,12 +519,13 @@ fn march<const SKIP: u8, const GC: u8>(
             c.samples_visible += 1;
             let rgb = match &k.shade {
                 Some(sp) => {
-                    match GC {
+                    let g = match GC {
                         GC_NONE => {
                             for (i, g) in ray.g8.iter_mut().enumerate() {
                                 *g = k.gradient(cell, i);
                             }
                             c.gradients_computed += 8;
+                            trilerp4(&ray.g8, f)
                         }
                         GC_CELL => {
                             if !same_cell(cell, ray.last_cell) {
@@ -476,45 +537,85 @@ fn march<const SKIP: u8, const GC: u8>(
                             } else {
                                 c.gradients_cached += 8;
                             }
+                            trilerp4(&ray.g8, f)
                         }
-                        _ if same_cell(cell, ray.last_cell) => c.gradients_cached += 8,
                         _ => {
-                            ray.last_cell = cell;
                             let idx0 = (lu[2] * CACHE_EDGE + lu[1]) * CACHE_EDGE + lu[0];
-                            let generation = cache.generation;
-                            let mut computed = 0;
                             // One bounds check for the cell's corners, then constant offsets.
                             let grads = &mut cache.grads[idx0..=idx0 + CORNER_OFFSETS[7]];
-                            let gens = &mut cache.gens[idx0..=idx0 + CORNER_OFFSETS[7]];
-                            for (i, g) in ray.g8.iter_mut().enumerate() {
-                                let o = CORNER_OFFSETS[i];
-                                if gens[o] != generation {
+                            if same_cell(cell, ray.last_cell) {
+                                // The corners were looked up for this cell in this brick pass already.
+                                c.gradients_cached += 8;
+                            } else {
+                                ray.last_cell = cell;
+                                let generation = cache.generation;
+                                let gens = &mut cache.gens[idx0..=idx0 + CORNER_OFFSETS[7]];
+                                // The corners not yet computed in this brick pass, as a bit mask: one
+                                // branch for the cell instead of one per corner (hits and misses mix).
+                                let mut missing = 0u32;
+                                for (i, &o) in CORNER_OFFSETS.iter().enumerate() {
+                                    missing |= ((gens[o] != generation) as u32) << i;
+                                }
+                                let computed = missing.count_ones() as u64;
+                                while missing != 0 {
+                                    let i = missing.trailing_zeros() as usize;
+                                    missing &= missing - 1;
+                                    let o = CORNER_OFFSETS[i];
                                     grads[o] = k.gradient(cell, i);
                                     gens[o] = generation;
-                                    computed += 1;
                                 }
-                                *g = grads[o];
+                                c.gradients_computed += computed;
+                                c.gradients_cached += 8 - computed;
                             }
-                            c.gradients_computed += computed;
-                            c.gradients_cached += 8 - computed;
+                            // Interpolated straight from the cache.
+                            let grads = &*grads;
+                            trilerp4_with(|i| F4::load(&grads[CORNER_OFFSETS[i]]), f)
                         }
-                    }
-                    k.shade(sp, rgb, &ray.g8, f)
+                    };
+                    k.shade_gradient(sp, rgb, g)
                 }
                 None => rgb,
             };
-            if k.composite(&mut ray.acc, rgb, a) {
-                ray.done = true;
-                return;
+            if k.composite(&mut acc, rgb, a) {
+                break true;
             }
         }
-        ray.k += 1;
-    }
+        at += 1;
+    };
+    ray.k = at;
+    ray.acc = acc;
+    ray.done = done;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nearest_index_rounds_and_clamps() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for hi in [0u32, 1, 7, 1000, ROUND_LIMIT - 1, ROUND_LIMIT, 50_000_000] {
+            for _ in 0..20_000 {
+                let lo = (rnd() * hi as f64) as u32;
+                // Values around and outside the range, and exact halves (ties go to even).
+                let x = match (rnd() * 4.0) as u32 {
+                    0 => (rnd() * 3.0 - 1.0) as f32 * hi as f32,
+                    1 => ((rnd() * hi as f64).floor() + 0.5) as f32,
+                    2 => -1e30,
+                    _ => (lo as f64 + rnd() * 4.0) as f32,
+                };
+                let want = (x as f64).round_ties_even().clamp(lo as f64, hi as f64) as u32;
+                assert_eq!(nearest_index(x, lo, hi), want, "x {x} lo {lo} hi {hi}");
+            }
+        }
+        assert_eq!(nearest_index(1e30, 3, 9), 9);
+    }
 
     #[test]
     fn node_spread_matches_the_octree_index() {
