@@ -163,17 +163,19 @@ impl Kernel<'_> {
     /// The cell holding sample `k` of ray `r` and the sample's weights inside it (each in `[0, 1]`).
     #[inline(always)]
     pub fn locate(&self, r: &RaySetup, k: u32) -> ([i32; 3], [f32; 3]) {
+        let p = self.position(r, k);
+        (cell_of(p), weights_of(p))
+    }
+
+    /// The fixed-point position of sample `k` of ray `r`.
+    #[inline(always)]
+    pub fn position(&self, r: &RaySetup, k: u32) -> [i64; 3] {
         debug_assert!(k < r.k_end);
-        let mut c = [0i32; 3];
-        let mut f = [0f32; 3];
-        for i in 0..3 {
+        std::array::from_fn(|i| {
             let p = r.p0[i] + k as i64 * self.d_fix[i];
             debug_assert!(p >= 0 && p <= ((self.dims[i] - 1) as i64) << FIX_SHIFT);
-            c[i] = (p >> FIX_SHIFT) as i32;
-            // The top 24 fraction bits: exact in an f32.
-            f[i] = ((p as u32) >> 8) as f32 * (1.0 / (1u32 << 24) as f32);
-        }
-        (c, f)
+            p
+        })
     }
 
     /// Stored values at the cell's eight corners; corner `i` is offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
@@ -328,6 +330,19 @@ impl Kernel<'_> {
         acc[3] += w;
         acc[3] >= self.ert
     }
+}
+
+/// The cell holding fixed-point position `p`.
+#[inline(always)]
+pub(crate) fn cell_of(p: [i64; 3]) -> [i32; 3] {
+    p.map(|p| (p >> FIX_SHIFT) as i32)
+}
+
+/// The weights of fixed-point position `p` inside its cell, each in `[0, 1)`: the top 24 fraction bits, exact
+/// in an `f32`.
+#[inline(always)]
+pub(crate) fn weights_of(p: [i64; 3]) -> [f32; 3] {
+    p.map(|p| ((p as u32) >> 8) as f32 * (1.0 / (1u32 << 24) as f32))
 }
 
 /// Smallest and largest of a cell's corner values.

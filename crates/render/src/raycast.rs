@@ -2,7 +2,9 @@
 //! rays advanced through a brick before the next (image-order rays, object-order processing).
 
 use crate::camera::RayFrame;
-use crate::kernel::{corner_range, jitter, trilerp4, trilerp4_with, Grad, Kernel, RaySetup};
+use crate::kernel::{
+    cell_of, corner_range, jitter, trilerp4, trilerp4_with, weights_of, Grad, Kernel, RaySetup,
+};
 use crate::simd::F4;
 use crate::{Counters, GradientCache, RenderOptions, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
@@ -269,8 +271,9 @@ fn nearest_index(x: f32, lo: u32, hi: u32) -> u32 {
     }
 }
 
-/// A sample's cell and its weights inside the cell, as [`Kernel::locate`] gives them.
-type Located = ([i32; 3], [f32; 3]);
+/// A sample's fixed-point position ([`Kernel::position`]): its cell is a shift away, and its weights are
+/// derived only for a sample that is classified.
+type Located = [i64; 3];
 
 /// Moves the ray past the aligned box of `2^shift` cells holding `cell` (at least one sample on); returns the
 /// number of samples skipped and, when known, where the new sample lies.
@@ -300,8 +303,8 @@ fn jump(
         if next >= r.k_end {
             break;
         }
-        let loc = k.locate(r, next);
-        let c = loc.0;
+        let loc = k.position(r, next);
+        let c = cell_of(loc);
         if ((c[0] ^ cell[0]) | (c[1] ^ cell[1]) | (c[2] ^ cell[2])) >> shift != 0 {
             found = Some(loc);
             break;
@@ -334,7 +337,8 @@ fn cic_walk(
         c.skipped_cic += n;
         c.jumps[2] += 1;
         let loc = found?;
-        let local = [0, 1, 2].map(|i| loc.0[i] - base[i]);
+        let lc = cell_of(loc);
+        let local = [0, 1, 2].map(|i| lc[i] - base[i]);
         if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
             return Some(loc);
         }
@@ -343,7 +347,7 @@ fn cic_walk(
             return Some(loc);
         }
         // The sample lies in another marked cell: skipped too, the walk goes on from it.
-        cell = loc.0;
+        cell = lc;
     }
 }
 
@@ -457,10 +461,11 @@ fn march<const SKIP: u8, const GC: u8>(
         if at >= r.k_end {
             break true;
         }
-        let (cell, f) = match located.take() {
-            Some(l) => l,
-            None => k.locate(&r, at),
+        let pos = match located.take() {
+            Some(p) => p,
+            None => k.position(&r, at),
         };
+        let cell = cell_of(pos);
         // A sample in the cell whose corners are loaded passed every test below already (an invisible cell
         // is left by a jump, and a ray does not come back to a cell): straight to classification.
         if !same_cell(cell, vcell) {
@@ -515,6 +520,7 @@ fn march<const SKIP: u8, const GC: u8>(
             }
         }
         c.samples_taken += 1;
+        let f = weights_of(pos);
         if let Some((a, rgb)) = k.classify_in_range(&v, &vf, range, f) {
             c.samples_visible += 1;
             let rgb = match &k.shade {
