@@ -5,6 +5,7 @@
 //! performs, per lane, exactly the IEEE operations of the scalar code (no fused multiply-add), so results are
 //! bit-identical to it (the tests below compare the two).
 #![allow(unsafe_code)]
+#![warn(clippy::undocumented_unsafe_blocks)]
 
 /// Four `f32` lanes.
 #[derive(Clone, Copy, Debug)]
@@ -15,43 +16,51 @@ mod imp {
     use std::arch::x86_64::*;
     pub type V = __m128;
 
-    // SAFETY (every block in this module): SSE and SSE2 are part of the x86-64 baseline, so the intrinsics
-    // are available on every CPU this code runs on; the only memory access is `load`'s, through a reference
-    // to four `f32`s (16 readable bytes; `loadu` has no alignment requirement).
+    // Every block below calls SSE/SSE2 intrinsics, which are part of the x86-64 baseline: available on every
+    // CPU this code runs on. Only `load` and `to_array` touch memory, through references to four `f32`s.
     #[inline(always)]
     pub fn load(v: &[f32; 4]) -> V {
+        // SAFETY: baseline SSE; `v` is 16 readable bytes and `loadu` needs no alignment.
         unsafe { _mm_loadu_ps(v.as_ptr()) }
     }
     #[inline(always)]
     pub fn splat(x: f32) -> V {
+        // SAFETY: baseline SSE, no memory access.
         unsafe { _mm_set1_ps(x) }
     }
     #[inline(always)]
     pub fn add(a: V, b: V) -> V {
+        // SAFETY: baseline SSE, no memory access.
         unsafe { _mm_add_ps(a, b) }
     }
     #[inline(always)]
     pub fn sub(a: V, b: V) -> V {
+        // SAFETY: baseline SSE, no memory access.
         unsafe { _mm_sub_ps(a, b) }
     }
     #[inline(always)]
     pub fn mul(a: V, b: V) -> V {
+        // SAFETY: baseline SSE, no memory access.
         unsafe { _mm_mul_ps(a, b) }
     }
     /// Lane `L` in every lane.
     #[inline(always)]
     pub fn broadcast<const L: i32>(a: V) -> V {
         // The shuffle immediate repeats lane L four times (two bits per destination lane).
-        match L {
-            0 => unsafe { _mm_shuffle_ps::<0x00>(a, a) },
-            1 => unsafe { _mm_shuffle_ps::<0x55>(a, a) },
-            2 => unsafe { _mm_shuffle_ps::<0xaa>(a, a) },
-            _ => unsafe { _mm_shuffle_ps::<0xff>(a, a) },
+        // SAFETY: baseline SSE, no memory access.
+        unsafe {
+            match L {
+                0 => _mm_shuffle_ps::<0x00>(a, a),
+                1 => _mm_shuffle_ps::<0x55>(a, a),
+                2 => _mm_shuffle_ps::<0xaa>(a, a),
+                _ => _mm_shuffle_ps::<0xff>(a, a),
+            }
         }
     }
     #[inline(always)]
     pub fn to_array(a: V) -> [f32; 4] {
         let mut out = [0f32; 4];
+        // SAFETY: baseline SSE; `out` is 16 writable bytes and `storeu` needs no alignment.
         unsafe { _mm_storeu_ps(out.as_mut_ptr(), a) };
         out
     }
