@@ -149,3 +149,79 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
         }
     }
 }
+
+/// Issue #2, session 4: the jump paths that depend on the step (cells walked sample by sample at steps of half
+/// a voxel or more, cell and node exits computed and rounded below that; CIC walks through marked cells) give
+/// the reference image at other steps too, cold and warm, on the phantom and on the chest CT.
+#[test]
+fn issue2_other_steps_match_reference() {
+    let phantom = brickcast_formats::phantom::generate(
+        [128, 128, 128],
+        u64::MAX,
+        &brickcast_formats::no_progress,
+    )
+    .unwrap();
+    let lidc = brickcast_testing::data_path("lidc-chest-ct-dicom/dicom").map(|p| {
+        brickcast_formats::load(
+            p.to_str().unwrap(),
+            &Default::default(),
+            &brickcast_formats::no_progress,
+        )
+        .unwrap()
+        .0
+    });
+    let cams = [
+        Camera::new(SIZE, SIZE)
+            .with_azimuth(25.0)
+            .with_elevation(10.0),
+        Camera::new(SIZE, SIZE)
+            .with_azimuth(120.0)
+            .with_zoom(Zoom::Factor(1.7)),
+    ];
+    let mut renders = 0;
+    for (name, vol) in
+        std::iter::once(("phantom", &phantom)).chain(lidc.iter().map(|v| ("lidc", v)))
+    {
+        let mut r = Renderer::new(vol);
+        for tf_name in ["ct-bone", "ct-soft-tissue"] {
+            let tf = TransferFunction::preset(tf_name).unwrap();
+            for step in [0.125f32, 0.3, 1.0, 1.7] {
+                r.prepare(&tf, step, ClassifyMode::Post);
+                for (ci, cam) in cams.iter().enumerate() {
+                    let reference = r.render(
+                        cam,
+                        &RenderOptions {
+                            reference: true,
+                            ..Default::default()
+                        },
+                    );
+                    assert!(reference.counters.samples_visible > 0);
+                    // Twice with everything on (CIC cold, then warm), and the octree without the CIC.
+                    for skip in [Skip::All, Skip::All, Skip::Octree] {
+                        let f = r.render(
+                            cam,
+                            &RenderOptions {
+                                skip,
+                                threads: Some(2),
+                                ..Default::default()
+                            },
+                        );
+                        let same = f
+                            .image
+                            .pixels
+                            .iter()
+                            .zip(&reference.image.pixels)
+                            .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+                        assert!(
+                            same,
+                            "{name} {tf_name} step {step} view {ci} {skip:?}: differs from the reference (max 8-bit difference {})",
+                            f.image.max_diff_u8(&reference.image)
+                        );
+                        renders += 1;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{renders} accelerated renders at other steps, all identical to the reference");
+}
