@@ -417,13 +417,7 @@ mod tests {
         let tf = TransferFunction::preset("ct-bone").unwrap();
         let lut = Lut::new(&tf, &v, 0.5, ClassifyMode::Post, |_| 0);
         let dims = [37, 20, 9];
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = brickcast_testing::uniform_rng(0x2545_f491_4f6c_dd1d);
         let mut checked = 0;
         for case in 0..400 {
             let step = [0.5f32, 1.0, 0.125, 0.3][case % 4];

@@ -599,13 +599,7 @@ mod tests {
 
     #[test]
     fn nearest_index_rounds_and_clamps() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = brickcast_testing::uniform_rng(0x2545_f491_4f6c_dd1d);
         for hi in [0u32, 1, 7, 1000, ROUND_LIMIT - 1, ROUND_LIMIT, 50_000_000] {
             for _ in 0..20_000 {
                 let lo = (rnd() * hi as f64) as u32;

@@ -141,21 +141,16 @@ impl F4 {
 mod tests {
     use super::*;
 
-    fn values(seed: &mut u64) -> [f32; 4] {
-        std::array::from_fn(|_| {
-            *seed ^= *seed << 13;
-            *seed ^= *seed >> 7;
-            *seed ^= *seed << 17;
-            ((*seed >> 11) as f64 / (1u64 << 53) as f64 * 2000.0 - 1000.0) as f32
-        })
+    fn values(rnd: &mut impl FnMut() -> f64) -> [f32; 4] {
+        std::array::from_fn(|_| (rnd() * 2000.0 - 1000.0) as f32)
     }
 
     /// Every operation equals its scalar counterpart bit for bit.
     #[test]
     fn packed_operations_equal_scalar_ones() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = brickcast_testing::uniform_rng(0x9e37_79b9_7f4a_7c15);
         for _ in 0..10_000 {
-            let (a, b, c) = (values(&mut seed), values(&mut seed), values(&mut seed));
+            let (a, b, c) = (values(&mut rnd), values(&mut rnd), values(&mut rnd));
             let t = c[0] / 1000.0;
             let bits = |v: [f32; 4]| v.map(f32::to_bits);
             let lerp = F4::load(&a).lerp(F4::load(&b), F4::splat(t)).to_array();

@@ -4,11 +4,20 @@
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+    Camera, GradientCache, Image, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
 };
 use brickcast_volume::Volume;
 
 const SIZE: usize = 96;
+
+/// True when the two float images agree bit for bit (and so in every 8-bit value too).
+fn bit_identical(a: &Image, b: &Image) -> bool {
+    a.pixels.len() == b.pixels.len()
+        && a.pixels
+            .iter()
+            .zip(&b.pixels)
+            .all(|(p, q)| p.map(f32::to_bits) == q.map(f32::to_bits))
+}
 
 fn views() -> Vec<Camera> {
     let c = Camera::new(SIZE, SIZE);
@@ -60,14 +69,8 @@ fn check_volume(name: &str, vol: &Volume, filters: &[brickcast_render::GradientF
                                 ..base
                             };
                             let f = r.render(cam, &o);
-                            let same = f
-                                .image
-                                .pixels
-                                .iter()
-                                .zip(&reference.image.pixels)
-                                .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
                             assert!(
-                                same,
+                                bit_identical(&f.image, &reference.image),
                                 "{name} {tf_name} {mode:?} view {vi} {skip:?} {cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
                                 f.image.max_diff_u8(&reference.image)
                             );
@@ -206,14 +209,8 @@ fn issue2_other_steps_match_reference() {
                                 ..Default::default()
                             },
                         );
-                        let same = f
-                            .image
-                            .pixels
-                            .iter()
-                            .zip(&reference.image.pixels)
-                            .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
                         assert!(
-                            same,
+                            bit_identical(&f.image, &reference.image),
                             "{name} {tf_name} step {step} view {ci} {skip:?}: differs from the reference (max 8-bit difference {})",
                             f.image.max_diff_u8(&reference.image)
                         );

@@ -50,3 +50,15 @@ pub fn volume_from_fn(dims: [usize; 3], f: impl Fn(f64, f64, f64) -> f64 + Sync)
     )
     .expect("valid test volume")
 }
+
+/// A reproducible uniform random source for tests: xorshift64 from `seed` (non-zero), values in `[0, 1)`.
+pub fn uniform_rng(seed: u64) -> impl FnMut() -> f64 {
+    assert!(seed != 0, "xorshift needs a non-zero seed");
+    let mut s = seed;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
