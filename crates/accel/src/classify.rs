@@ -54,6 +54,12 @@ impl OpacityTable {
         }
         self.prefix[(b - self.lo) as usize + 1] == self.prefix[(a - self.lo) as usize]
     }
+    /// The prefix counts and the lowest value they cover: value `v` in `[lo, hi]` is visible iff
+    /// `prefix[v − lo + 1] > prefix[v − lo]`, and `[a, b]` holds no visible value iff
+    /// `prefix[b − lo + 1] == prefix[a − lo]` (for vector lookups).
+    pub fn prefix(&self) -> (&[u32], u16) {
+        (&self.prefix, self.lo)
+    }
     /// QBH bins that hold a visible value.
     pub fn bins(&self) -> u32 {
         self.bins

@@ -59,11 +59,17 @@ impl BrickStats {
         // QBH bin of every stored value, so the per-voxel work is one table lookup.
         let bin_of: Vec<u8> = (lo..=hi).map(|v| qbh_bin(v, lo, hi) as u8).collect();
         const E: usize = BRICK + 1;
-        let per_brick: Vec<(Vec<[u16; 2]>, u32)> = (0..vol.brick_count())
-            .into_par_iter()
-            .map_init(
+        // Filled in place, brick by brick: no per-brick vectors and no second copy of the octrees (a 9 GB volume's
+        // octrees are 340 MB).
+        let mut minmax = vec![[u16::MAX, 0u16]; vol.brick_count() * NODES_PER_BRICK];
+        let mut qbh = vec![0u32; vol.brick_count()];
+        minmax
+            .par_chunks_mut(NODES_PER_BRICK)
+            .zip(qbh.par_iter_mut())
+            .enumerate()
+            .for_each_init(
                 || vec![0u16; E * E * E],
-                |block, b| {
+                |block, (b, (mm, q))| {
                     let bc = vol.brick_coords(b);
                     let base = bc.map(|c| c * BRICK);
                     // The brick's voxels plus the +1 margin on the far faces (neighbour bricks, clamped at the border).
@@ -72,15 +78,15 @@ impl BrickStats {
                             let row = addr.y[base[1] + y + 1] + addr.z[base[2] + z + 1];
                             let out = &mut block[(z * E + y) * E..(z * E + y + 1) * E];
                             for (x, o) in out.iter_mut().enumerate() {
-                                *o = data[(row + addr.x[base[0] + x + 1]) as usize];
+                                *o = data[row + addr.x[base[0] + x + 1]];
                             }
                         }
                     }
-                    let mut qbh = 0u32;
+                    let mut bits = 0u32;
                     for &v in block.iter() {
-                        qbh |= 1 << bin_of[(v - lo) as usize];
+                        bits |= 1 << bin_of[(v - lo) as usize];
                     }
-                    let mut mm = vec![[u16::MAX, 0u16]; NODES_PER_BRICK];
+                    *q = bits;
                     for n in 0..LEVEL_NODES[2] {
                         let o = node_origin(2, n);
                         let (mut nlo, mut nhi) = (u16::MAX, 0u16);
@@ -112,16 +118,8 @@ impl BrickStats {
                         r = [r[0].min(ch[0]), r[1].max(ch[1])];
                     }
                     mm[0] = r;
-                    (mm, qbh)
                 },
-            )
-            .collect();
-        let mut minmax = Vec::with_capacity(per_brick.len() * NODES_PER_BRICK);
-        let mut qbh = Vec::with_capacity(per_brick.len());
-        for (mm, q) in per_brick {
-            minmax.extend_from_slice(&mm);
-            qbh.push(q);
-        }
+            );
         Self {
             minmax,
             qbh,

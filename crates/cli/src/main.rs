@@ -161,6 +161,9 @@ struct RenderArgs {
     /// Use the plain reference renderer (one thread, nothing skipped or cached).
     #[arg(long)]
     reference: bool,
+    /// Instruction set of the render core: auto, scalar, avx2, avx512.
+    #[arg(long, default_value = "auto")]
+    isa: brickcast_render::Isa,
     /// Render a turntable instead of one view: these azimuths (degrees, comma-separated), written as
     /// OUTPUT with `-NNN` before the extension.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -275,6 +278,7 @@ fn render(a: RenderArgs) -> Result<()> {
         threads: a.threads,
         ert: a.ert,
         reference: a.reference,
+        isa: a.isa,
         ..Default::default()
     };
     if !a.azimuths.is_empty() || a.json {

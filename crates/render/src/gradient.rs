@@ -1,7 +1,7 @@
 //! Derivative-first gradient filters, evaluated at grid points (then trilinearly interpolated at samples).
 //! All three are exact for a linear field away from the volume border.
 
-use brickcast_volume::Addressing;
+use brickcast_volume::BrickAccess;
 
 /// Gradient estimation scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -50,8 +50,7 @@ fn interior(dims: [i32; 3], x: i32, y: i32, z: i32) -> bool {
 /// neighbourhood lies inside one brick (most grid points), through the addressing elsewhere.
 #[inline(always)]
 pub fn gradient_at_dims(
-    data: &[u16],
-    addr: &Addressing,
+    bricks: &BrickAccess,
     dims: [i32; 3],
     filter: GradientFilter,
     x: i32,
@@ -59,9 +58,10 @@ pub fn gradient_at_dims(
     z: i32,
 ) -> [f32; 3] {
     if !interior(dims, x, y, z) {
-        return gradient_at(data, addr, filter, x, y, z);
+        return gradient_at(bricks, filter, x, y, z);
     }
-    let c = addr.index(x, y, z);
+    let data = bricks.storage();
+    let c = bricks.index(x, y, z);
     if filter == GradientFilter::Central {
         let w = &data[c - SZ..=c + SZ];
         let f = |o: usize| w[o] as f32;
@@ -88,15 +88,16 @@ pub fn gradient_at_dims(
 /// `0 ..= n` (the addressing clamps the stencil to the volume).
 #[inline]
 pub fn gradient_at(
-    data: &[u16],
-    addr: &Addressing,
+    bricks: &BrickAccess,
     filter: GradientFilter,
     x: i32,
     y: i32,
     z: i32,
 ) -> [f32; 3] {
+    let data = bricks.storage();
+    let addr = bricks.addressing();
     if filter == GradientFilter::Central {
-        let f = |dx: i32, dy: i32, dz: i32| data[addr.index(x + dx, y + dy, z + dz)] as f32;
+        let f = |dx: i32, dy: i32, dz: i32| data[bricks.index(x + dx, y + dy, z + dz)] as f32;
         return [
             (f(1, 0, 0) - f(-1, 0, 0)) * 0.5,
             (f(0, 1, 0) - f(0, -1, 0)) * 0.5,
@@ -124,7 +125,7 @@ pub fn gradient_at(
         for (j, yy) in ay.iter().enumerate() {
             let row = zz + yy;
             for (i, xx) in ax.iter().enumerate() {
-                n[k][j][i] = data[(row + xx) as usize] as f32;
+                n[k][j][i] = data[row + xx] as f32;
             }
         }
     }
@@ -175,7 +176,7 @@ mod tests {
         let v = volume_from_fn(dims, |x, y, z| {
             (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
         });
-        let addr = Addressing::new(v.bricks());
+        let bricks = BrickAccess::new(v.bricks());
         let d = dims.map(|n| n as i32);
         for f in [
             GradientFilter::Central,
@@ -185,8 +186,8 @@ mod tests {
             for z in 0..=d[2] {
                 for y in 0..=d[1] {
                     for x in 0..=d[0] {
-                        let a = gradient_at(v.bricks().data(), &addr, f, x, y, z);
-                        let b = gradient_at_dims(v.bricks().data(), &addr, d, f, x, y, z);
+                        let a = gradient_at(&bricks, f, x, y, z);
+                        let b = gradient_at_dims(&bricks, d, f, x, y, z);
                         assert_eq!(
                             a.map(f32::to_bits),
                             b.map(f32::to_bits),
@@ -202,7 +203,7 @@ mod tests {
     fn filters_are_exact_on_linear_fields() {
         let (a, b, c) = (3.0, -2.0, 5.0);
         let v = volume_from_fn([40, 40, 40], |x, y, z| 500.0 + a * x + b * y + c * z);
-        let addr = Addressing::new(v.bricks());
+        let bricks = BrickAccess::new(v.bricks());
         for f in [
             GradientFilter::Central,
             GradientFilter::Sobel,
@@ -210,7 +211,7 @@ mod tests {
         ] {
             // Interior points, including ones whose stencil crosses the brick face at 32.
             for &(x, y, z) in &[(5, 7, 9), (31, 32, 33), (32, 31, 1), (20, 20, 38)] {
-                let g = gradient_at(v.bricks().data(), &addr, f, x, y, z);
+                let g = gradient_at(&bricks, f, x, y, z);
                 for (got, want) in g.iter().zip([a, b, c]) {
                     assert!(
                         (*got as f64 - want).abs() < 1e-3,

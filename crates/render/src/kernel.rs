@@ -6,7 +6,7 @@ use crate::gradient::{gradient_at_dims, GradientFilter};
 use crate::simd::F4;
 use crate::tf::Lut;
 use brickcast_accel::ClassifyMode;
-use brickcast_volume::Addressing;
+use brickcast_volume::BrickAccess;
 
 /// Shading parameters in the gradient's space.
 #[derive(Clone, Copy, Debug)]
@@ -24,46 +24,40 @@ pub(crate) struct ShadeParams {
 
 /// Intervals of the specular lookup table.
 pub(crate) const SPEC_STEPS: usize = 256;
+/// Smallest specular term kept (2^-100, about 8e-31): a steep power of `N·L` falls towards zero through values
+/// that, interpolated, would be denormal floats (a hundred times slower to add and multiply on x86, which
+/// Rust runs without flush-to-zero); terms this small cannot change an image. With entries at least 2^-100 and
+/// interpolation fractions at least 2^-16, every interpolated term stays a normal float.
+pub(crate) const SPEC_FLOOR: f32 = f32::from_bits(27 << 23);
 
 impl ShadeParams {
-    /// Tabulates the specular term for `ks` and `shininess`.
+    /// Tabulates the specular term for `ks` and `shininess`. Terms below [`SPEC_FLOOR`] are zero.
     pub fn spec_table(ks: f32, shininess: f32) -> [f32; SPEC_STEPS + 2] {
         let mut t = [0f32; SPEC_STEPS + 2];
         for (i, v) in t.iter_mut().enumerate() {
-            *v =
+            let x =
                 ks * ((i.min(SPEC_STEPS) as f64 / SPEC_STEPS as f64).powf(shininess as f64)) as f32;
+            *v = if x < SPEC_FLOOR { 0.0 } else { x };
         }
         t
     }
 }
 
-/// Everything constant over a frame.
+/// Everything constant over a frame that does not depend on the ray: the volume, the tables, the filter.
 pub(crate) struct Kernel<'a> {
-    pub data: &'a [u16],
-    pub addr: &'a Addressing,
+    /// The voxels.
+    pub bricks: &'a BrickAccess<'a>,
     /// Volume dimensions, voxels.
     pub dims: [i32; 3],
     pub lut: &'a Lut,
+    /// Classification order.
+    pub mode: ClassifyMode,
     pub filter: GradientFilter,
     pub shade: Option<ShadeParams>,
     /// Object sample distance, voxels.
     pub step: f32,
     /// Early ray termination threshold on accumulated opacity.
     pub ert: f32,
-    /// Unit ray direction, voxel space.
-    pub dir: [f32; 3],
-    /// `1 / dir` per axis (skips only: never used for a sample position).
-    pub inv_dir: [f32; 3],
-    /// `1e30` (voxels) on axes the ray runs parallel to, else 0: added to that axis' exit distance.
-    pub no_exit: [f32; 3],
-    /// 1 where `dir` is positive, else 0: which face of a box the ray leaves by.
-    pub far: [i32; 3],
-    /// `inv_dir / step` (0 where the ray runs parallel): a face coordinate, voxels, to samples.
-    pub exit_a: [f32; 3],
-    /// `1 / step`.
-    pub inv_step: f32,
-    /// One step along the ray, `dir · step`, in fixed-point units ([`FIX_SHIFT`]).
-    pub d_fix: [i64; 3],
 }
 
 /// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
@@ -78,8 +72,8 @@ pub(crate) fn fixed_step(dir: [f32; 3], step: f32) -> [i64; 3] {
     dir.map(|d| (d as f64 * step as f64 * FIX_ONE).round() as i64)
 }
 
-/// A ray: the lattice `t_k = t0 + (k + j)·step` (positions in fixed point), and how many samples lie in the
-/// volume.
+/// A ray: the lattice `t_k = t0 + (k + j)·step` (positions in fixed point), how many samples lie in the
+/// volume, and the per-ray constants of its jumps.
 ///
 /// # Invariants
 /// Every sample `k < k_end` lies in the sampled box: `0 ≤ p0 + k·d_fix ≤ (n − 1)·2^FIX_SHIFT` on each axis
@@ -91,25 +85,34 @@ pub(crate) struct RaySetup {
     pub k_end: u32,
     /// Position of sample 0, fixed point.
     pub p0: [i64; 3],
+    /// One step along the ray, `dir · step`, in fixed-point units ([`FIX_SHIFT`]).
+    pub d_fix: [i64; 3],
     /// Per axis, the lattice index where the ray crosses coordinate `x` is `x · exit_a − exit_b`
-    /// (`−1e30` on axes the ray runs parallel to: never the nearest face).
+    /// (`exit_a = 1 / (dir · step)`, 0 on axes the ray runs parallel to, where `exit_b` is `−1e30`: never the
+    /// nearest face).
+    pub exit_a: [f32; 3],
     pub exit_b: [f32; 3],
+    /// 1 where the ray travels up the axis, else 0: which face of a box it leaves by.
+    pub far: [i32; 3],
 }
 
 impl Kernel<'_> {
-    /// Intersects the ray from `origin` with the sampled box `[0, n−1]³`; `None` when it misses.
-    pub fn setup(&self, origin: [f64; 3], j: f32) -> Option<RaySetup> {
+    /// Intersects the ray from `origin` along the unit vector `dir` (voxel space) with the sampled box
+    /// `[0, n−1]³`, for jitter `j`; `None` when it misses.
+    pub fn setup(&self, origin: [f64; 3], dir: [f64; 3], j: f32) -> Option<RaySetup> {
         let o = origin.map(|v| v as f32);
+        let dir = dir.map(|v| v as f32);
+        let d_fix = fixed_step(dir, self.step);
         let (mut t_in, mut t_out) = (f32::NEG_INFINITY, f32::INFINITY);
         for i in 0..3 {
             let hi = (self.dims[i] - 1) as f32;
-            if self.dir[i] == 0.0 {
+            if dir[i] == 0.0 {
                 if o[i] < 0.0 || o[i] > hi {
                     return None;
                 }
                 continue;
             }
-            let inv = 1.0 / self.dir[i];
+            let inv = 1.0 / dir[i];
             let (a, b) = ((0.0 - o[i]) * inv, (hi - o[i]) * inv);
             t_in = t_in.max(a.min(b));
             t_out = t_out.min(a.max(b));
@@ -125,11 +128,11 @@ impl Kernel<'_> {
         let mut t0 = t_in;
         let t_first = t_in as f64 + j as f64 * self.step as f64;
         let mut p0: [i64; 3] = std::array::from_fn(|i| {
-            ((o[i] as f64 + self.dir[i] as f64 * t_first) * FIX_ONE).round() as i64
+            ((o[i] as f64 + dir[i] as f64 * t_first) * FIX_ONE).round() as i64
         });
         let hi = self.dims.map(|n| ((n - 1) as i64) << FIX_SHIFT);
         let at = |p0: [i64; 3], k: u32| -> [i64; 3] {
-            std::array::from_fn(|i| p0[i] + k as i64 * self.d_fix[i])
+            std::array::from_fn(|i| p0[i] + k as i64 * d_fix[i])
         };
         let inside = |p: [i64; 3]| (0..3).all(|i| p[i] >= 0 && p[i] <= hi[i]);
         // Rounding may put the first or last sample just outside the box: drop those samples, so that every
@@ -145,18 +148,24 @@ impl Kernel<'_> {
         if k_end == 0 {
             return None;
         }
+        // Axes the ray runs parallel to (zero in f32) get no inverse and a face that is never nearest.
+        let inv_step = 1.0 / self.step;
+        let inv_dir = dir.map(|d| if d == 0.0 { 0.0 } else { 1.0 / d });
         let exit_b = std::array::from_fn(|i| {
-            if self.no_exit[i] != 0.0 {
+            if dir[i] == 0.0 {
                 -1e30
             } else {
-                (o[i] * self.inv_dir[i] + t0) * self.inv_step + j
+                (o[i] * inv_dir[i] + t0) * inv_step + j
             }
         });
         Some(RaySetup {
             t0,
             k_end,
             p0,
+            d_fix,
+            exit_a: inv_dir.map(|v| v / self.step),
             exit_b,
+            far: dir.map(|d| (d > 0.0) as i32),
         })
     }
 
@@ -172,7 +181,7 @@ impl Kernel<'_> {
     pub fn position(&self, r: &RaySetup, k: u32) -> [i64; 3] {
         debug_assert!(k < r.k_end);
         std::array::from_fn(|i| {
-            let p = r.p0[i] + k as i64 * self.d_fix[i];
+            let p = r.p0[i] + k as i64 * r.d_fix[i];
             debug_assert!(p >= 0 && p <= ((self.dims[i] - 1) as i64) << FIX_SHIFT);
             p
         })
@@ -181,33 +190,7 @@ impl Kernel<'_> {
     /// Stored values at the cell's eight corners; corner `i` is offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
     #[inline(always)]
     pub fn corners(&self, c: [i32; 3]) -> [u16; 8] {
-        let a = self.addr;
-        // Inside one brick and the volume: the corners lie at constant strides (the addressing agrees).
-        let inner = |c: i32, n: i32| (c & 31) <= 30 && c + 1 < n;
-        if inner(c[0], self.dims[0]) && inner(c[1], self.dims[1]) && inner(c[2], self.dims[2]) {
-            let i = a.index(c[0], c[1], c[2]);
-            let w = &self.data[i..=i + 1057];
-            return [w[0], w[1], w[32], w[33], w[1024], w[1025], w[1056], w[1057]];
-        }
-        let (x, y, z) = (c[0] as usize + 1, c[1] as usize + 1, c[2] as usize + 1);
-        let (x0, x1) = (a.x[x], a.x[x + 1]);
-        let (y0, y1) = (a.y[y], a.y[y + 1]);
-        let (z0, z1) = (a.z[z], a.z[z + 1]);
-        let d = self.data;
-        let r00 = y0 + z0;
-        let r10 = y1 + z0;
-        let r01 = y0 + z1;
-        let r11 = y1 + z1;
-        [
-            d[(r00 + x0) as usize],
-            d[(r00 + x1) as usize],
-            d[(r10 + x0) as usize],
-            d[(r10 + x1) as usize],
-            d[(r01 + x0) as usize],
-            d[(r01 + x1) as usize],
-            d[(r11 + x0) as usize],
-            d[(r11 + x1) as usize],
-        ]
+        self.bricks.corners(c)
     }
 
     /// Opacity and colour of a sample, or `None` when its opacity is zero (it contributes nothing).
@@ -226,7 +209,7 @@ impl Kernel<'_> {
         f: [f32; 3],
     ) -> Option<(f32, [f32; 3])> {
         let lut = self.lut;
-        match lut.mode {
+        match self.mode {
             ClassifyMode::Post => {
                 // Clamped to the corners' range so the value never leaves what the range tests saw.
                 let s = trilerp(vf, f).max(mn as f32).min(mx as f32);
@@ -239,7 +222,7 @@ impl Kernel<'_> {
                 if a <= 0.0 {
                     return None;
                 }
-                let (c0, c1) = (lut.rgb[i], lut.rgb[i + 1]);
+                let (c0, c1) = (lut.rgb(i), lut.rgb(i + 1));
                 Some((
                     a,
                     [
@@ -258,7 +241,7 @@ impl Kernel<'_> {
                 }
                 let mut rgb = [0.0f32; 3];
                 for (ch, out) in rgb.iter_mut().enumerate() {
-                    let w: [f32; 8] = std::array::from_fn(|k| lut.rgb[idx[k]][ch] * al[k]);
+                    let w: [f32; 8] = std::array::from_fn(|k| lut.rgb(idx[k])[ch] * al[k]);
                     *out = trilerp(&w, f) / a;
                 }
                 Some((a, rgb))
@@ -270,8 +253,7 @@ impl Kernel<'_> {
     #[inline(always)]
     pub fn gradient(&self, c: [i32; 3], corner: usize) -> Grad {
         let [x, y, z] = gradient_at_dims(
-            self.data,
-            self.addr,
+            self.bricks,
             self.dims,
             self.filter,
             c[0] + (corner & 1) as i32,
@@ -320,15 +302,27 @@ impl Kernel<'_> {
         ]
     }
 
-    /// Front-to-back compositing of premultiplied colour; returns true when the ray is opaque enough to stop.
+    /// Front-to-back compositing of premultiplied colour into `acc` (colour) and `t` (transmittance, the
+    /// fraction of light still passing); returns true when the ray is opaque enough to stop.
+    ///
+    /// The order of operations is this crate's definition of compositing (every renderer uses this function
+    /// or its lane twin): the sample's weight is `t · α`, the colour grows by `weight · rgb`, and
+    /// `t ← t · (1 − α)`, so that a ray's dependency chain is one multiplication per sample. The ray stops once
+    /// `t ≤ 1 − ert` (its opacity `1 − t` reached `ert`).
     #[inline(always)]
-    pub fn composite(&self, acc: &mut [f32; 4], rgb: [f32; 3], a: f32) -> bool {
-        let w = (1.0 - acc[3]) * a;
+    pub fn composite(&self, acc: &mut [f32; 3], t: &mut f32, rgb: [f32; 3], a: f32) -> bool {
+        let w = *t * a;
         acc[0] += w * rgb[0];
         acc[1] += w * rgb[1];
         acc[2] += w * rgb[2];
-        acc[3] += w;
-        acc[3] >= self.ert
+        *t *= 1.0 - a;
+        *t <= self.t_stop()
+    }
+
+    /// The transmittance at which rays stop (early ray termination): `1 − ert`.
+    #[inline(always)]
+    pub fn t_stop(&self) -> f32 {
+        1.0 - self.ert
     }
 }
 
@@ -413,9 +407,9 @@ mod tests {
     #[test]
     fn fixed_point_samples_lie_inside_and_on_the_float_lattice() {
         let v = brickcast_testing::volume_from_fn([37, 20, 9], |x, y, z| x + y + z);
-        let addr = Addressing::new(v.bricks());
+        let bricks = BrickAccess::new(v.bricks());
         let tf = TransferFunction::preset("ct-bone").unwrap();
-        let lut = Lut::new(&tf, &v, 0.5, ClassifyMode::Post, |_| 0);
+        let lut = Lut::new(&tf, &v, 0.5);
         let dims = [37, 20, 9];
         let mut rnd = brickcast_testing::uniform_rng(0x2545_f491_4f6c_dd1d);
         let mut checked = 0;
@@ -431,21 +425,14 @@ mod tests {
             d = d.map(|c: f64| c / n);
             let dir = d.map(|c| c as f32);
             let k = Kernel {
-                data: v.bricks().data(),
-                addr: &addr,
+                bricks: &bricks,
                 dims,
                 lut: &lut,
+                mode: ClassifyMode::Post,
                 filter: GradientFilter::Central,
                 shade: None,
                 step,
                 ert: 0.99,
-                dir,
-                inv_dir: dir.map(|c| if c == 0.0 { 0.0 } else { 1.0 / c }),
-                no_exit: dir.map(|c| if c == 0.0 { 1e30 } else { 0.0 }),
-                far: dir.map(|c| (c > 0.0) as i32),
-                exit_a: dir.map(|c| if c == 0.0 { 0.0 } else { 1.0 / c / step }),
-                inv_step: 1.0 / step,
-                d_fix: fixed_step(dir, step),
             };
             // Origins 50 voxels back from points in and around the box (integer points graze faces).
             let target = if case % 3 == 0 {
@@ -455,7 +442,7 @@ mod tests {
             };
             let origin = [0, 1, 2].map(|i| target[i] - 50.0 * d[i]);
             let j = if case % 2 == 0 { 0.0 } else { rnd() as f32 };
-            let Some(r) = k.setup(origin, j) else {
+            let Some(r) = k.setup(origin, d, j) else {
                 continue;
             };
             for s in [0, r.k_end / 3, r.k_end / 2, r.k_end - 1] {

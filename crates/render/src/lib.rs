@@ -16,19 +16,22 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod camera;
+mod cast;
 pub mod gradient;
 mod kernel;
-mod raycast;
 mod reference;
 mod simd;
 pub mod tf;
 
 use brickcast_accel::projection;
-use brickcast_accel::{order, AccelBytes, BrickStats, Cic, Classification, ClassifyMode};
-use brickcast_volume::{Addressing, Volume, BRICK};
+use brickcast_accel::{
+    order, AccelBytes, BrickStats, Cic, Classification, ClassifyMode, OpacityTable,
+};
+use brickcast_volume::{BrickAccess, Volume, BRICK};
 pub use camera::{Camera, RayFrame, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{Kernel, ShadeParams};
+pub use simd::Isa;
 use simd::F4;
 use std::collections::HashMap;
 use std::ops::Deref;
@@ -83,6 +86,8 @@ pub struct RenderOptions {
     pub jitter: Option<u64>,
     /// Use the reference renderer instead (single-threaded, nothing skipped or cached).
     pub reference: bool,
+    /// Instruction set of the render core.
+    pub isa: Isa,
 }
 
 impl Default for RenderOptions {
@@ -94,9 +99,10 @@ impl Default for RenderOptions {
             gradient_cache: GradientCache::Brick,
             threads: None,
             ert: 0.99,
-            tile: 32,
+            tile: 64,
             jitter: None,
             reference: false,
+            isa: Isa::Auto,
         }
     }
 }
@@ -120,20 +126,25 @@ pub struct Counters {
     pub skipped_octree: u64,
     /// Samples skipped by the cell invisibility cache (including the test that set a bit).
     pub skipped_cic: u64,
-    /// Jumps out of transparent bricks, octree nodes and CIC cells (diagnostic).
-    pub jumps: [u64; 3],
+    /// Jumps out of transparent bricks and out of transparent octree nodes (diagnostic).
+    pub jumps: [u64; 2],
     /// CIC bits set in this frame.
     pub cic_marked: u64,
     /// Gradients computed at grid points.
     pub gradients_computed: u64,
     /// Gradients taken from a cache.
     pub gradients_cached: u64,
-    /// Iterations of the sample loop (diagnostic).
+    /// Batches of consecutive samples tested by the march (one sample per lane; diagnostic).
     pub iterations: u64,
     /// Calls to march a ray through a brick (diagnostic).
     pub march_calls: u64,
+    /// Chunks of samples classified, shaded and composited (diagnostic).
+    pub chunks: u64,
     /// Brick passes (a tile processing one brick).
     pub bricks_visited: u64,
+    /// Time-stamp-counter cycles per stage of the ray caster, summed over threads: march, classify, shade
+    /// (including the gradient-cache fill), composite, and the fill alone (diagnostic; zero off x86-64).
+    pub stage_cycles: [u64; 5],
     /// Seconds in pre-rendering (brick list, octree projection).
     pub prerender_s: f64,
     /// Seconds in rendering.
@@ -148,7 +159,7 @@ impl Counters {
         self.samples_visible += o.samples_visible;
         self.skipped_brick += o.skipped_brick;
         self.skipped_projection += o.skipped_projection;
-        for i in 0..3 {
+        for i in 0..2 {
             self.jumps[i] += o.jumps[i];
         }
         self.skipped_octree += o.skipped_octree;
@@ -158,6 +169,10 @@ impl Counters {
         self.gradients_cached += o.gradients_cached;
         self.bricks_visited += o.bricks_visited;
         self.iterations += o.iterations;
+        self.chunks += o.chunks;
+        for i in 0..5 {
+            self.stage_cycles[i] += o.stage_cycles[i];
+        }
         self.march_calls += o.march_calls;
     }
 }
@@ -225,7 +240,10 @@ pub struct ClassifyReport {
 
 struct ClassState {
     lut: Lut,
+    visibility: OpacityTable,
     class: Classification,
+    mode: ClassifyMode,
+    shading: tf::Shading,
 }
 
 /// A volume ready to render: pre-processed once (statistics), classified per transfer function.
@@ -234,25 +252,24 @@ struct ClassState {
 /// `Arc<Volume>` where the renderer must own it (the viewer's sessions, which outlive any stack frame).
 pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
     volume: V,
-    addr: Addressing,
     stats: BrickStats,
     state: Option<ClassState>,
     cic: Cic,
     pools: Mutex<HashMap<usize, std::sync::Arc<rayon::ThreadPool>>>,
+    scratch: cast::ScratchPool,
 }
 
 impl<V: Deref<Target = Volume>> Renderer<V> {
     /// Pre-processing: addressing tables and per-brick statistics.
     pub fn new(volume: V) -> Self {
         let stats = BrickStats::build(volume.bricks());
-        let addr = Addressing::new(volume.bricks());
         Self {
             volume,
-            addr,
             cic: Cic::new(stats.brick_count()),
             stats,
             state: None,
             pools: Mutex::new(HashMap::new()),
+            scratch: cast::ScratchPool::default(),
         }
     }
 
@@ -270,17 +287,24 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         mode: ClassifyMode,
     ) -> ClassifyReport {
         let t = Instant::now();
-        let lut = Lut::new(tf, &self.volume, step, mode, |v| self.stats.bin(v));
-        let class = Classification::new(&self.stats, &lut.table, mode);
+        let lut = Lut::new(tf, &self.volume, step);
+        let visibility = tf::visibility(tf, &self.volume, |v| self.stats.bin(v));
+        let class = Classification::new(&self.stats, &visibility, mode);
         let changed = match &self.state {
-            Some(old) if old.lut.mode == mode => Some(old.lut.table.changed(&lut.table)),
+            Some(old) if old.mode == mode => Some(old.visibility.changed(&visibility)),
             _ => None,
         };
         let cic_reset = self.cic.update(&self.stats, &class, changed.as_ref());
         let visible_bricks = (0..self.stats.brick_count())
             .filter(|&b| class.brick_visible(b))
             .count();
-        self.state = Some(ClassState { lut, class });
+        self.state = Some(ClassState {
+            lut,
+            visibility,
+            class,
+            mode,
+            shading: tf.shading,
+        });
         ClassifyReport {
             seconds: t.elapsed().as_secs_f64(),
             visible_bricks,
@@ -310,6 +334,11 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
     /// The lookup table of the last [`Renderer::prepare`], if any.
     pub fn lut(&self) -> Option<&Lut> {
         self.state.as_ref().map(|s| &s.lut)
+    }
+
+    /// Which stored values the transfer function of the last [`Renderer::prepare`] makes visible, if any.
+    pub fn visibility(&self) -> Option<&OpacityTable> {
+        self.state.as_ref().map(|s| &s.visibility)
     }
 
     /// Number of CIC cells currently marked invisible.
@@ -359,42 +388,24 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 std::array::from_fn(|j| F4::load(&[m[0][j], m[1][j], m[2][j], 0.0]))
             },
             light: frame.light.map(|v| v as f32),
-            ka: state.lut.shading.ambient,
-            kd: state.lut.shading.diffuse,
-            spec: ShadeParams::spec_table(state.lut.shading.specular, state.lut.shading.shininess),
+            ka: state.shading.ambient,
+            kd: state.shading.diffuse,
+            spec: ShadeParams::spec_table(state.shading.specular, state.shading.shininess),
         });
+        let bricks = BrickAccess::new(self.volume.bricks());
         let kernel = Kernel {
-            data: self.volume.bricks().data(),
-            addr: &self.addr,
+            bricks: &bricks,
             dims,
             lut: &state.lut,
+            mode: state.mode,
             filter: opts.gradient,
             shade,
             step: state.lut.step,
             ert: opts.ert,
-            dir: frame.dir.map(|v| v as f32),
-            // Axes the ray runs parallel to (zero in f32) get no inverse and a face that is never nearest.
-            inv_dir: frame.dir.map(|v| {
-                if v as f32 == 0.0 {
-                    0.0
-                } else {
-                    (1.0 / v) as f32
-                }
-            }),
-            no_exit: frame.dir.map(|v| if v as f32 == 0.0 { 1e30 } else { 0.0 }),
-            far: frame.dir.map(|v| (v > 0.0) as i32),
-            exit_a: frame.dir.map(|v| {
-                if v as f32 == 0.0 {
-                    0.0
-                } else {
-                    (1.0 / v) as f32 / state.lut.step
-                }
-            }),
-            inv_step: 1.0 / state.lut.step,
-            d_fix: kernel::fixed_step(frame.dir.map(|v| v as f32), state.lut.step),
         };
         let mut counters = Counters::default();
-        let pixels = if opts.reference {
+        let isa = opts.isa.resolve();
+        let pixels = if opts.reference || !cast::fits(&bricks) {
             counters.prerender_s = t_pre.elapsed().as_secs_f64();
             let t = Instant::now();
             let px = reference::render(&kernel, &frame, opts, &mut counters);
@@ -439,17 +450,19 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                     .0
                 })
             });
-            let plan = raycast::FramePlan {
+            let plan = cast::FramePlan {
                 bricks,
                 zbuf,
                 class: &state.class,
+                visibility: &state.visibility,
                 cic: &self.cic,
                 brick_counts: counts,
             };
             counters.prerender_s = t_pre.elapsed().as_secs_f64();
             let t = Instant::now();
+            let pool = &self.scratch;
             let px = self.on_threads(opts.threads, || {
-                raycast::render(&kernel, &frame, &plan, opts, &mut counters)
+                cast::render(&kernel, &frame, &plan, opts, isa, pool, &mut counters)
             });
             counters.render_s = t.elapsed().as_secs_f64();
             px

@@ -17,11 +17,12 @@ pub(crate) fn render(
         for px in 0..frame.width {
             counters.rays += 1;
             let j = opts.jitter.map(|s| jitter(px, py, s)).unwrap_or(0.0);
-            let Some(r) = k.setup(frame.ray_origin(px, py), j) else {
+            let Some(r) = k.setup(frame.ray_origin(px, py), frame.dir, j) else {
                 continue;
             };
             counters.rays_traced += 1;
-            let mut acc = [0.0f32; 4];
+            let mut acc = [0.0f32; 3];
+            let mut t = 1.0f32;
             for s in 0..r.k_end {
                 let (c, f) = k.locate(&r, s);
                 let v = k.corners(c);
@@ -40,11 +41,11 @@ pub(crate) fn render(
                     }
                     None => rgb,
                 };
-                if k.composite(&mut acc, rgb, a) {
+                if k.composite(&mut acc, &mut t, rgb, a) {
                     break;
                 }
             }
-            out[py * frame.width + px] = acc;
+            out[py * frame.width + px] = [acc[0], acc[1], acc[2], 1.0 - t];
         }
     }
     out

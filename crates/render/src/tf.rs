@@ -19,7 +19,7 @@
 //!   functions hold their end values.
 //! - `shading`: Blinn–Phong coefficients of the headlight (all optional).
 
-use brickcast_accel::{ClassifyMode, OpacityTable};
+use brickcast_accel::OpacityTable;
 use brickcast_volume::Volume;
 use serde::{Deserialize, Serialize};
 
@@ -293,61 +293,89 @@ impl TransferFunction {
     }
 }
 
-/// The transfer function sampled at every stored value of a volume, opacity corrected for the step.
+/// How a transfer function's x axis maps stored values of `volume`: `x(stored)`.
+fn x_of(tf: &TransferFunction, volume: &Volume) -> impl Fn(u16) -> f64 {
+    let enc = volume.encoding();
+    let (vmin, vmax) = volume.value_range();
+    let units = tf.units;
+    move |s: u16| {
+        let v = enc.to_value(s as f64);
+        match units {
+            Units::Data => v,
+            Units::Fraction => {
+                if vmax > vmin {
+                    (v - vmin) / (vmax - vmin)
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+/// Which stored values of `volume` the transfer function gives non-zero opacity: the table every
+/// classification (bricks, octree nodes, CIC) tests against. It depends on the TF alone, not on the step:
+/// a value is visible when its opacity is positive before the step correction (which keeps positive opacities
+/// positive, or rounds the tiniest to zero: either way the table stays conservative).
+pub fn visibility(
+    tf: &TransferFunction,
+    volume: &Volume,
+    bin: impl Fn(u16) -> usize,
+) -> OpacityTable {
+    let (lo, hi) = volume.stored_range();
+    let x = x_of(tf, volume);
+    let vis: Vec<f32> = (lo..=hi)
+        .map(|s| if tf.alpha(x(s)) > 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    OpacityTable::new(lo, &vis, bin)
+}
+
+/// Smallest opacity or colour kept in a [`Lut`]; smaller ones are zero. Below `f32::MIN_POSITIVE` they would be
+/// denormal floats, which the CPU handles about a hundred times slower, and they cannot change an 8-bit image.
+const LUT_FLOOR: f32 = f32::MIN_POSITIVE;
+
+/// The transfer function sampled at every stored value of a volume, opacity corrected for the step: the
+/// step-dependent table of the ray loop. Channels are separate arrays so that vector gathers read one each.
 ///
 /// # Invariants
 /// - Entry `i` is stored value `lo + i`; there are `hi − lo + 2` entries (the last repeats `hi`), so linear
 ///   interpolation at any value in `[lo, hi]` stays in the table.
-/// - `table` marks exactly the entries with non-zero `alpha`.
+/// - An entry's opacity is positive only if [`visibility`] marks its value visible.
+/// - No entry is a denormal float.
 #[derive(Clone, Debug)]
 pub struct Lut {
     /// Lowest stored value.
     pub lo: u16,
-    /// Corrected opacity per entry.
+    /// Opacity per entry, corrected for the step.
     pub alpha: Vec<f32>,
-    /// Colour per entry.
-    pub rgb: Vec<[f32; 3]>,
-    /// Visibility prefix table and QBH bins, built from `alpha`.
-    pub table: OpacityTable,
-    /// Shading coefficients.
-    pub shading: Shading,
+    /// Red per entry.
+    pub red: Vec<f32>,
+    /// Green per entry.
+    pub green: Vec<f32>,
+    /// Blue per entry.
+    pub blue: Vec<f32>,
     /// Sample distance the opacity is corrected for, in voxels.
     pub step: f32,
-    /// Classification mode.
-    pub mode: ClassifyMode,
 }
 
 impl Lut {
-    /// Samples `tf` over the volume's stored range.
-    pub fn new(
-        tf: &TransferFunction,
-        volume: &Volume,
-        step: f32,
-        mode: ClassifyMode,
-        bin: impl Fn(u16) -> usize,
-    ) -> Self {
-        assert!(step > 0.0 && step.is_finite(), "step must be positive");
+    /// Samples `tf` over the volume's stored range for sample distance `step` (voxels, positive).
+    pub fn new(tf: &TransferFunction, volume: &Volume, step: f32) -> Self {
+        debug_assert!(step > 0.0 && step.is_finite(), "step must be positive");
         let (lo, hi) = volume.stored_range();
-        let enc = volume.encoding();
-        let (vmin, vmax) = volume.value_range();
-        let to_x = |s: u16| {
-            let v = enc.to_value(s as f64);
-            match tf.units {
-                Units::Data => v,
-                Units::Fraction => {
-                    if vmax > vmin {
-                        (v - vmin) / (vmax - vmin)
-                    } else {
-                        0.0
-                    }
-                }
-            }
-        };
+        let x_of = x_of(tf, volume);
         let n = (hi - lo) as usize + 1;
-        let mut alpha = Vec::with_capacity(n + 1);
-        let mut rgb = Vec::with_capacity(n + 1);
+        let mut lut = Self {
+            lo,
+            alpha: Vec::with_capacity(n + 1),
+            red: Vec::with_capacity(n + 1),
+            green: Vec::with_capacity(n + 1),
+            blue: Vec::with_capacity(n + 1),
+            step,
+        };
+        let floor = |v: f32| if v < LUT_FLOOR { 0.0 } else { v };
         for s in lo..=hi {
-            let x = to_x(s);
+            let x = x_of(s);
             let a = tf.alpha(x).clamp(0.0, 1.0);
             // α' = 1 − (1 − α)^Δ, computed without cancellation so small opacities stay non-zero.
             let corrected = if a >= 1.0 {
@@ -355,21 +383,27 @@ impl Lut {
             } else {
                 -((step as f64) * (-a).ln_1p()).exp_m1()
             };
-            alpha.push(corrected as f32);
-            rgb.push(tf.rgb(x).map(|c| c as f32));
+            lut.alpha.push(floor(corrected as f32));
+            let c = tf.rgb(x).map(|c| floor(c as f32));
+            lut.red.push(c[0]);
+            lut.green.push(c[1]);
+            lut.blue.push(c[2]);
         }
-        alpha.push(alpha[n - 1]);
-        rgb.push(rgb[n - 1]);
-        let table = OpacityTable::new(lo, &alpha[..n], bin);
-        Self {
-            lo,
-            alpha,
-            rgb,
-            table,
-            shading: tf.shading,
-            step,
-            mode,
+        for t in [&mut lut.alpha, &mut lut.red, &mut lut.green, &mut lut.blue] {
+            t.push(t[n - 1]);
         }
+        lut
+    }
+
+    /// The colour of entry `i`.
+    #[inline(always)]
+    pub fn rgb(&self, i: usize) -> [f32; 3] {
+        [self.red[i], self.green[i], self.blue[i]]
+    }
+
+    /// Bytes of the table.
+    pub fn bytes(&self) -> u64 {
+        (self.alpha.len() * 16) as u64
     }
 }
 

@@ -104,7 +104,7 @@ fn issue2_cic_is_conservative() {
     }
     assert!(marked > 0, "the CIC was used");
     // Brute force: every marked cell's eight corners classify invisible.
-    let table = &r.lut().unwrap().table;
+    let table = r.visibility().unwrap();
     let bv = vol.bricks();
     let mut checked = 0;
     for b in 0..bv.brick_count() {

@@ -1,10 +1,12 @@
 //! Issue #2: every acceleration, in any combination and with 1 or 2 threads, gives the reference image.
 //! Asserted bit for bit on the floating-point image (and so on the 8-bit image too), on the built-in phantom and
-//! on the real chest CT `lidc-chest-ct-dicom`, for 3 transfer functions × 4 views.
+//! on the real chest CT `lidc-chest-ct-dicom`, for 3 transfer functions × 4 views. Issue #11 adds the
+//! instruction-set axis: every path the CPU has (scalar, AVX2, AVX-512) × every mode; a path it lacks is
+//! skipped with its reason printed.
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, Image, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+    Camera, GradientCache, Image, Isa, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
 };
 use brickcast_volume::Volume;
 
@@ -17,6 +19,24 @@ fn bit_identical(a: &Image, b: &Image) -> bool {
             .iter()
             .zip(&b.pixels)
             .all(|(p, q)| p.map(f32::to_bits) == q.map(f32::to_bits))
+}
+
+/// The instruction sets this CPU has; the others are reported as skipped.
+fn isas() -> Vec<Isa> {
+    Isa::CONCRETE
+        .into_iter()
+        .filter(|isa| {
+            let ok = isa.available();
+            if !ok {
+                eprintln!(
+                    "SKIP: {} paths: this CPU lacks {}",
+                    isa.name(),
+                    isa.requirement()
+                );
+            }
+            ok
+        })
+        .collect()
 }
 
 fn views() -> Vec<Camera> {
@@ -34,6 +54,7 @@ fn views() -> Vec<Camera> {
 fn check_volume(name: &str, vol: &Volume, filters: &[brickcast_render::GradientFilter]) {
     let mut r = Renderer::new(vol);
     let mut combos = 0;
+    let isas = isas();
     for tf_name in ["ct-bone", "ct-soft-tissue", "ct-vessels"] {
         let tf = TransferFunction::preset(tf_name).unwrap();
         for mode in [ClassifyMode::Post, ClassifyMode::Pre] {
@@ -55,30 +76,33 @@ fn check_volume(name: &str, vol: &Volume, filters: &[brickcast_render::GradientF
                     reference.counters.samples_visible > 0,
                     "{name} {tf_name} view {vi}: the reference image is empty"
                 );
-                for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                    for cache in [
-                        GradientCache::None,
-                        GradientCache::Cell,
-                        GradientCache::Brick,
-                    ] {
-                        for threads in [1, 2] {
-                            let o = RenderOptions {
-                                skip,
-                                gradient_cache: cache,
-                                threads: Some(threads),
-                                ..base
-                            };
-                            let f = r.render(cam, &o);
-                            assert!(
-                                bit_identical(&f.image, &reference.image),
-                                "{name} {tf_name} {mode:?} view {vi} {skip:?} {cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
-                                f.image.max_diff_u8(&reference.image)
-                            );
-                            assert_eq!(
-                                f.counters.samples_visible,
-                                reference.counters.samples_visible
-                            );
-                            combos += 1;
+                for &isa in &isas {
+                    for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
+                        for cache in [
+                            GradientCache::None,
+                            GradientCache::Cell,
+                            GradientCache::Brick,
+                        ] {
+                            for threads in [1, 2] {
+                                let o = RenderOptions {
+                                    skip,
+                                    gradient_cache: cache,
+                                    threads: Some(threads),
+                                    isa,
+                                    ..base
+                                };
+                                let f = r.render(cam, &o);
+                                assert!(
+                                    bit_identical(&f.image, &reference.image),
+                                    "{name} {tf_name} {mode:?} view {vi} {isa:?} {skip:?} {cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
+                                    f.image.max_diff_u8(&reference.image)
+                                );
+                                assert_eq!(
+                                    f.counters.samples_visible,
+                                    reference.counters.samples_visible
+                                );
+                                combos += 1;
+                            }
                         }
                     }
                 }
@@ -126,6 +150,7 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
     .unwrap();
     let mut r = Renderer::new(&vol);
     let cam = Camera::new(SIZE, SIZE).with_azimuth(30.0);
+    let isas = isas();
     for tf_name in ["ct-bone", "ct-vessels", "ct-soft-tissue", "ct-bone"] {
         let tf = TransferFunction::preset(tf_name).unwrap();
         let rep = r.prepare(&tf, 0.5, ClassifyMode::Post);
@@ -137,7 +162,13 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
             },
         );
         for frame in 0..3 {
-            let f = r.render(&cam, &RenderOptions::default());
+            let f = r.render(
+                &cam,
+                &RenderOptions {
+                    isa: isas[frame % isas.len()],
+                    ..Default::default()
+                },
+            );
             assert_eq!(
                 f.image, reference.image,
                 "{tf_name} frame {frame} (CIC reset {} bricks)",
@@ -199,22 +230,26 @@ fn issue2_other_steps_match_reference() {
                         },
                     );
                     assert!(reference.counters.samples_visible > 0);
-                    // Twice with everything on (CIC cold, then warm), and the octree without the CIC.
-                    for skip in [Skip::All, Skip::All, Skip::Octree] {
-                        let f = r.render(
-                            cam,
-                            &RenderOptions {
-                                skip,
-                                threads: Some(2),
-                                ..Default::default()
-                            },
-                        );
-                        assert!(
-                            bit_identical(&f.image, &reference.image),
-                            "{name} {tf_name} step {step} view {ci} {skip:?}: differs from the reference (max 8-bit difference {})",
-                            f.image.max_diff_u8(&reference.image)
-                        );
-                        renders += 1;
+                    // Twice with everything on (CIC cold, then warm), and the octree without the CIC, on every
+                    // instruction set.
+                    for isa in isas() {
+                        for skip in [Skip::All, Skip::All, Skip::Octree] {
+                            let f = r.render(
+                                cam,
+                                &RenderOptions {
+                                    skip,
+                                    threads: Some(2),
+                                    isa,
+                                    ..Default::default()
+                                },
+                            );
+                            assert!(
+                                bit_identical(&f.image, &reference.image),
+                                "{name} {tf_name} step {step} view {ci} {isa:?} {skip:?}: differs from the reference (max 8-bit difference {})",
+                                f.image.max_diff_u8(&reference.image)
+                            );
+                            renders += 1;
+                        }
                     }
                 }
             }

@@ -5,7 +5,8 @@ use crate::{BrickedVolume, BRICK, BRICK_SHIFT, BRICK_VOXELS};
 /// Per-axis offset tables: the storage index of voxel `(x, y, z)` is `x[x+1] + y[y+1] + z[z+1]`.
 ///
 /// Coordinates from −1 to `n` are accepted and clamped to the volume, so stencils at the border
-/// (gradients, interpolation at the last grid point) need no special cases.
+/// (gradients, interpolation at the last grid point) need no special cases. Offsets are `usize`: any storage
+/// the allocator can hold is addressable (no 2^32-voxel limit).
 ///
 /// # Invariants
 /// Each table covers coordinates `-1 ..= 32·bricks + 1` (the padded extent plus one on each side), so any
@@ -13,32 +14,25 @@ use crate::{BrickedVolume, BRICK, BRICK_SHIFT, BRICK_VOXELS};
 #[derive(Clone, Debug)]
 pub struct Addressing {
     /// Offsets along x, indexed by `x + 1`.
-    pub x: Vec<u32>,
+    pub x: Vec<usize>,
     /// Offsets along y, indexed by `y + 1`.
-    pub y: Vec<u32>,
+    pub y: Vec<usize>,
     /// Offsets along z, indexed by `z + 1`.
-    pub z: Vec<u32>,
+    pub z: Vec<usize>,
 }
 
 impl Addressing {
     /// Builds the tables for a volume.
-    ///
-    /// # Panics
-    /// If the storage has more than `u32::MAX` voxels (readers reject such volumes through the allocation limit).
     pub fn new(v: &BrickedVolume) -> Self {
-        assert!(
-            v.data().len() <= u32::MAX as usize,
-            "storage too large for 32-bit addressing"
-        );
         let [bx, by, _] = v.brick_counts();
         let dims = v.dims();
         let counts = v.brick_counts();
-        let table = |axis: usize, brick_stride: usize, voxel_stride: usize| -> Vec<u32> {
+        let table = |axis: usize, brick_stride: usize, voxel_stride: usize| -> Vec<usize> {
             let n = dims[axis];
             (-1i64..=(counts[axis] * BRICK) as i64 + 1)
                 .map(|i| {
                     let c = i.clamp(0, n as i64 - 1) as usize;
-                    ((c >> BRICK_SHIFT) * brick_stride + (c & (BRICK - 1)) * voxel_stride) as u32
+                    (c >> BRICK_SHIFT) * brick_stride + (c & (BRICK - 1)) * voxel_stride
                 })
                 .collect()
         };
@@ -52,7 +46,7 @@ impl Addressing {
     /// Storage index of voxel `(x, y, z)` (clamped to the volume), each in `-1 ..= 32·bricks + 1`.
     #[inline(always)]
     pub fn index(&self, x: i32, y: i32, z: i32) -> usize {
-        (self.x[(x + 1) as usize] + self.y[(y + 1) as usize] + self.z[(z + 1) as usize]) as usize
+        self.x[(x + 1) as usize] + self.y[(y + 1) as usize] + self.z[(z + 1) as usize]
     }
 }
 

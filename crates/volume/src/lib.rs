@@ -11,11 +11,13 @@
 // Loops over the three axes index several arrays at once; an index reads best there.
 #![allow(clippy::needless_range_loop)]
 
+mod access;
 mod addressing;
 mod bricked;
 mod encoding;
 mod geometry;
 
+pub use access::{BrickAccess, BrickWindow, WINDOW_EDGE};
 pub use addressing::Addressing;
 pub use bricked::{BrickedVolume, BrickedVolumeBuilder, SliceWriter};
 pub use encoding::ValueEncoding;

@@ -1,0 +1,104 @@
+//! Stage 2 of a brick pass: the candidate samples of a chunk classified, whole vectors at a time.
+//!
+//! Per batch: the cell's corners, the CIC's range test (a cell found invisible is marked, and its samples
+//! dropped), the interpolated value and its opacity. Batches do not depend on one another, so their gathers
+//! overlap. The visible samples are kept, compacted in place: a batch is written at or before where it was
+//! read, so the writes never pass the reads.
+
+use super::march::{Samples, SKIP_ALL};
+use super::sample;
+use super::BrickPass;
+use crate::kernel::Kernel;
+use crate::simd::Simd;
+use crate::Counters;
+use brickcast_accel::{ClassifyMode, OpacityTable};
+
+/// Lanes whose corner range `[mn, mx]` holds no visible value (the summed-table test of the paper, §5.1).
+#[inline(always)]
+fn range_invisible<S: Simd>(s: S, table: &OpacityTable, mn: S::F, mx: S::F, m: S::M) -> S::M {
+    let (prefix, lo) = table.prefix();
+    let lo = s.i_splat(lo as i32);
+    let a = s.gather_u32(prefix, s.f_to_i(mn) - lo, m);
+    let b = s.gather_u32(prefix, s.f_to_i(mx) - lo + s.i_splat(1), m);
+    s.i_eq(a, b) & m
+}
+
+/// Classifies the `buf.len` candidates of `buf` and keeps the visible ones (opacity above zero) with their
+/// value and opacity.
+#[inline(always)]
+pub(crate) fn classify<S: Simd, const SKIP: u8>(
+    s: S,
+    k: &Kernel,
+    table: &OpacityTable,
+    bp: &mut BrickPass,
+    buf: &mut Samples,
+    c: &mut Counters,
+) {
+    let data = k.bricks.storage();
+    let mask255 = s.i_splat(255);
+    let zero = s.f_splat(0.0);
+    let cic = SKIP == SKIP_ALL && bp.has_cic();
+    if cic {
+        // Marks go into the pass's snapshot: taken now if stage 1 did not need it yet.
+        bp.cic_snapshot();
+    }
+    let len = buf.len;
+    let mut kept = 0;
+    let mut i = 0;
+    while i < len {
+        let n = S::LANES.min(len - i);
+        let mut act = s.m_first(n);
+        let ray = s.i_load(&buf.ray[i..]);
+        let cell = s.i_load(&buf.cell[i..]);
+        let l = [
+            cell & mask255,
+            s.i_shr::<8>(cell) & mask255,
+            s.i_shr::<16>(cell),
+        ];
+        let f = [
+            s.f_load(&buf.fx[i..]),
+            s.f_load(&buf.fy[i..]),
+            s.f_load(&buf.fz[i..]),
+        ];
+        let v = sample::corners(s, data, &bp.window, &l, act);
+        let (vf, mn, mx) = sample::corner_floats(s, &v);
+        if cic {
+            let inv = range_invisible(s, table, mn, mx, act);
+            let inv_bits = s.m_bits(inv);
+            if inv_bits != 0 {
+                // Cells found invisible: marked for the samples and rays that follow.
+                let cells = s.i_lanes(l[0] + s.i_shl::<5>(l[1]) + s.i_shl::<10>(l[2]));
+                let mut bits = inv_bits;
+                while bits != 0 {
+                    let lane = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    bp.mark(cells[lane] as usize);
+                }
+                c.skipped_cic += inv_bits.count_ones() as u64;
+                act = act & !inv;
+            }
+        }
+        let (val, a) = match k.mode {
+            ClassifyMode::Post => sample::classify_post(s, k.lut, &vf, mn, mx, &f),
+            ClassifyMode::Pre => {
+                let a = sample::classify_pre(s, k.lut, &v, &f, act);
+                (a, a)
+            }
+        };
+        c.samples_taken += s.m_bits(act).count_ones() as u64;
+        let vis = act & s.f_gt(a, zero);
+        let vis_bits = s.m_bits(vis);
+        if vis_bits != 0 {
+            s.i_store(s.i_compress(vis, ray), &mut buf.ray[kept..]);
+            s.i_store(s.i_compress(vis, cell), &mut buf.cell[kept..]);
+            s.f_store(s.f_compress(vis, f[0]), &mut buf.fx[kept..]);
+            s.f_store(s.f_compress(vis, f[1]), &mut buf.fy[kept..]);
+            s.f_store(s.f_compress(vis, f[2]), &mut buf.fz[kept..]);
+            s.f_store(s.f_compress(vis, val), &mut buf.val[kept..]);
+            s.f_store(s.f_compress(vis, a), &mut buf.alpha[kept..]);
+            kept += vis_bits.count_ones() as usize;
+        }
+        i += n;
+    }
+    buf.len = kept;
+}

@@ -1,0 +1,187 @@
+//! The per-brick gradient cache in lanes (paper §4.1): gradients at the brick's 33³ grid points, each computed
+//! at most once per brick pass.
+//!
+//! The paper checks a valid bit at every lookup and computes a missing gradient there. With a pass's visible
+//! samples collected first ([`super::march::Samples`]), the same work is done in two sweeps: the grid points
+//! lie in are marked in a bitmap, the grid points those cells touch follow by bit operations (one row of 33 bits
+//! per `(y, z)`), and every one not yet computed in this pass is computed: inside the brick a run of
+//! consecutive points at a time, whose neighbours are runs of consecutive voxels (plain vector loads); on the
+//! brick's faces a vector of points gathered through the window. The `done` bitmap is the paper's valid bits;
+//! a new brick pass clears it.
+
+use super::march::Samples;
+use super::sample::{self, WindowTables};
+use crate::gradient::GradientFilter;
+use crate::simd::Simd;
+use brickcast_volume::BrickWindow;
+
+/// Grid points per axis: a brick's cells touch 33.
+pub(crate) const EDGE: usize = 33;
+/// Rows of grid points, `y + 33·z`.
+const ROWS: usize = EDGE * EDGE;
+/// Grid points.
+const POINTS: usize = EDGE * ROWS;
+
+/// One thread's cache.
+pub(crate) struct GradCache {
+    /// Gradient components per grid point `x + 33·y + 1089·z`, padded by a vector at the end.
+    pub g: [Vec<f32>; 3],
+    /// Per row, the grid points computed in this pass.
+    done: Vec<u64>,
+    /// Cells the pending samples lie in: bit x of word `y + 32·z`.
+    cells: Vec<u32>,
+    /// Points to compute (packed `x | y << 8 | z << 16`) and their cache indices, padded by a vector.
+    todo: Vec<i32>,
+    todo_at: Vec<i32>,
+}
+
+impl GradCache {
+    pub fn new() -> Self {
+        let n = POINTS + crate::simd::MAX_LANES;
+        Self {
+            g: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            done: vec![0; ROWS],
+            cells: vec![0; 32 * 32],
+            todo: vec![0; POINTS + crate::simd::MAX_LANES],
+            todo_at: vec![0; POINTS + crate::simd::MAX_LANES],
+        }
+    }
+
+    /// Starts a brick pass: nothing is computed.
+    pub fn begin_brick(&mut self) {
+        self.done.fill(0);
+    }
+
+    /// Computes every gradient the cells of the samples `e` need that this pass has not computed yet; returns how
+    /// many gradients were computed.
+    #[inline(always)]
+    pub fn fill<S: Simd>(
+        &mut self,
+        s: S,
+        data: &[u16],
+        w: &BrickWindow,
+        tables: &WindowTables,
+        filter: GradientFilter,
+        e: &Samples,
+    ) -> u64 {
+        // The cells the samples lie in: one bit each; and which y and z they have at all.
+        let (mut ys, mut zs) = (0u64, 0u64);
+        for &c in &e.cell[..e.len] {
+            let (x, y, z) = (c & 255, (c >> 8) & 255, c >> 16);
+            self.cells[(y + 32 * z) as usize] |= 1 << x;
+            ys |= 1 << y;
+            zs |= 1 << z;
+        }
+        // Grid rows a cell touches: its own y and z and the next ones.
+        let (ys, zs) = (ys | ys << 1, zs | zs << 1);
+        let lanes = S::LANES;
+        let mut computed = 0u64;
+        let mut nb = 0;
+        let mut zbits = zs;
+        while zbits != 0 {
+            let gz = zbits.trailing_zeros() as usize;
+            zbits &= zbits - 1;
+            // Cells of planes gz − 1 and gz merged, then rows gy − 1 and gy: the cells grid row (gy, gz) touches.
+            let plane = |z: usize| -> [u32; 32] {
+                if z < 32 {
+                    self.cells[32 * z..32 * z + 32]
+                        .try_into()
+                        .expect("32 words")
+                } else {
+                    [0; 32]
+                }
+            };
+            let (a, b) = (plane(gz), plane(gz.wrapping_sub(1)));
+            let mut both = [0u32; EDGE + 1];
+            for y in 0..32 {
+                both[y + 1] = a[y] | b[y];
+            }
+            let mut ybits = ys;
+            while ybits != 0 {
+                let gy = ybits.trailing_zeros() as usize;
+                ybits &= ybits - 1;
+                let c = both[gy] | both[gy + 1];
+                let need = c as u64 | (c as u64) << 1;
+                let row = gy + EDGE * gz;
+                let mut todo = need & !self.done[row];
+                if todo == 0 {
+                    continue;
+                }
+                self.done[row] |= todo;
+                let at = row * EDGE;
+                // Points 1 ..= 30 in runs of a vector, read with plain loads (the rows of the stencil may lie in
+                // neighbour bricks: their starts come from the window).
+                let mut rows = [[0usize; 3]; 3];
+                for (dz, r) in rows.iter_mut().enumerate() {
+                    for (dy, v) in r.iter_mut().enumerate() {
+                        let off = w.oy[gy + dy] as i64 + w.oz[gz + dz] as i64;
+                        *v = (w.origin as i64 + off) as usize;
+                    }
+                }
+                let mut x0 = 1;
+                while x0 <= 30 {
+                    let n = lanes.min(31 - x0);
+                    let run = ((1u64 << n) - 1) << x0;
+                    if todo & run != 0 && sample::row_fits(data.len(), &rows, x0, lanes) {
+                        let g = sample::gradients_row(s, data, &rows, x0, filter);
+                        // Only the run's lanes: the lanes after it may hold points computed before.
+                        for c in 0..3 {
+                            s.f_store_n(g[c], &mut self.g[c][at + x0..], n);
+                        }
+                        self.done[row] |= run;
+                        computed += n as u64;
+                        todo &= !run;
+                    }
+                    x0 += n;
+                }
+                // The rest (points on the brick's faces): gathered, a vector at a time.
+                let (y, z) = (gy as i32, gz as i32);
+                while todo != 0 {
+                    let x = todo.trailing_zeros() as i32;
+                    todo &= todo - 1;
+                    self.todo[nb] = x | y << 8 | z << 16;
+                    self.todo_at[nb] = (at as i32) + x;
+                    nb += 1;
+                }
+            }
+        }
+        self.cells.fill(0);
+        let mask255 = s.i_splat(255);
+        let mut i = 0;
+        while i < nb {
+            let m = lanes.min(nb - i);
+            let p = s.i_load(&self.todo[i..]);
+            let g = [p & mask255, s.i_shr::<8>(p) & mask255, s.i_shr::<16>(p)];
+            let grad = sample::gradients(s, data, w, tables, filter, &g, s.m_first(m));
+            let at = &self.todo_at[i..i + m];
+            for c in 0..3 {
+                let v = s.f_lanes(grad[c]);
+                for (j, &a) in at.iter().enumerate() {
+                    self.g[c][a as usize] = v[j];
+                }
+            }
+            i += m;
+        }
+        computed + nb as u64
+    }
+
+    /// The gradient at a sample: the eight corners of its cell (brick-local `l`) interpolated with weights `f`.
+    #[inline(always)]
+    pub fn interpolate<S: Simd>(&self, s: S, l: &[S::I; 3], f: &[S::F; 3]) -> [S::F; 3] {
+        // Grid point index x + 33y + 1089z, as shifts and adds.
+        let ci = l[0] + s.i_shl::<5>(l[1]) + l[1] + s.i_shl::<10>(l[2]) + s.i_shl::<6>(l[2]) + l[2];
+        let c1 = ci + s.i_splat(EDGE as i32);
+        let c2 = ci + s.i_splat(ROWS as i32);
+        let c3 = ci + s.i_splat((ROWS + EDGE) as i32);
+        let mut out = [s.f_splat(0.0); 3];
+        for c in 0..3 {
+            let t = &self.g[c];
+            let (v0, v1) = s.gather_f32x2(t, ci);
+            let (v2, v3) = s.gather_f32x2(t, c1);
+            let (v4, v5) = s.gather_f32x2(t, c2);
+            let (v6, v7) = s.gather_f32x2(t, c3);
+            out[c] = sample::trilerp::<S>(&[v0, v1, v2, v3, v4, v5, v6, v7], f);
+        }
+        out
+    }
+}

@@ -1,0 +1,435 @@
+//! The accelerated ray caster: image tiles in parallel; within a tile, bricks in front-to-back order, every
+//! live ray advanced through a brick before the next (image-order rays, object-order processing: the paper's
+//! §3), in SIMD lanes.
+//!
+//! A tile's pass over one brick runs in chunks of samples, each through four stages:
+//! 1. [`march`]: per ray, its samples in the brick in batches of consecutive samples (one per lane), skipped by
+//!    transparent bricks, octree nodes and CIC cells; the rest collected, compacted;
+//! 2. [`classify`]: all rays' collected samples, whole vectors at a time: corners, the CIC's range test,
+//!    value and opacity; the visible ones kept;
+//! 3. [`shade`]: their colour: classification, gradient (the brick's gradient cache, [`gcache`]), shading;
+//! 4. [`integrate`]: each ray's samples composited in order, with early ray termination.
+//!
+//! Stages 2 and 3 never branch on one ray's state, so their gathers overlap; stage 4 is the only place where a
+//! ray's samples depend on one another. The code is generic over the backend [`Simd`]; [`render`] picks one
+//! per frame ([`Isa`]).
+
+mod classify;
+mod gcache;
+mod integrate;
+mod march;
+mod sample;
+mod shade;
+
+use crate::camera::RayFrame;
+use crate::kernel::{jitter, Kernel};
+use crate::simd::{dispatch, Isa, Simd, WithSimd};
+use crate::{Counters, GradientCache, RenderOptions, Skip};
+use brickcast_accel::projection::{Rect, ZBuffer};
+use brickcast_accel::{BrickNodes, Cic, Classification, OpacityTable};
+use brickcast_volume::{BrickWindow, BRICK};
+use gcache::GradCache;
+use march::{CicView, Marched, Ray, Samples, SKIP_ALL, SKIP_BRICKS, SKIP_NONE, SKIP_OCTREE};
+use rayon::prelude::*;
+use sample::WindowTables;
+use shade::{CellMemo, GC_BRICK, GC_CELL, GC_NONE};
+
+/// What pre-rendering decided for one frame.
+pub(crate) struct FramePlan<'a> {
+    /// Bricks to process, front to back, with the pixels their rays may cover.
+    pub bricks: Vec<(u32, Rect)>,
+    /// First possibly-visible depth per pixel (octree projection), if on.
+    pub zbuf: Option<ZBuffer>,
+    pub class: &'a Classification,
+    /// Which stored values are visible (the CIC's range test).
+    pub visibility: &'a OpacityTable,
+    pub cic: &'a Cic,
+    pub brick_counts: [usize; 3],
+}
+
+/// One tile's pass over one brick: where its voxels are, its octree bits, its CIC.
+pub(crate) struct BrickPass<'a> {
+    pub base: [i32; 3],
+    pub window: BrickWindow,
+    pub tables: WindowTables,
+    pub nodes: BrickNodes,
+    /// `nodes`' level-2 bits as sixteen words (a register table).
+    pub words: [i32; 16],
+    /// Lane offsets of the rays' steps.
+    pub steps: sample::StepCache,
+    cic: CicView<'a>,
+}
+
+impl<'a> BrickPass<'a> {
+    /// The CIC bits as this pass sees them; `None` when the brick has none.
+    #[inline(always)]
+    pub fn cic_snapshot(&mut self) -> Option<&[u32]> {
+        self.cic.bits()
+    }
+    /// True when the brick has a CIC.
+    #[inline(always)]
+    pub fn has_cic(&self) -> bool {
+        self.cic.shared.is_some()
+    }
+    /// Marks a cell invisible.
+    #[inline(always)]
+    pub fn mark(&mut self, cell: usize) {
+        self.cic.mark(cell);
+    }
+}
+
+/// Per-thread scratch, reused across tiles and frames ([`ScratchPool`]).
+pub(crate) struct Scratch {
+    rays: Vec<Ray>,
+    live: Vec<u32>,
+    samples: Samples,
+    cache: GradCache,
+    memo: CellMemo,
+    /// Room for a brick pass's CIC snapshot.
+    snapshot: Option<Box<[u32; 1024]>>,
+    counters: Counters,
+}
+
+impl Scratch {
+    fn new() -> Self {
+        Self {
+            rays: Vec::new(),
+            live: Vec::new(),
+            samples: Samples::new(),
+            cache: GradCache::new(),
+            memo: CellMemo::new(),
+            snapshot: Some(Box::new([0; 1024])),
+            counters: Counters::default(),
+        }
+    }
+}
+
+/// Scratch kept between frames (a megabyte per thread: allocating and zeroing it per frame showed in profiles).
+#[derive(Default)]
+pub(crate) struct ScratchPool(std::sync::Mutex<Vec<Scratch>>);
+
+/// A scratch taken from a pool, given back when dropped.
+struct Lease<'p> {
+    s: Option<Scratch>,
+    pool: &'p ScratchPool,
+}
+
+impl ScratchPool {
+    fn lease(&self) -> Lease<'_> {
+        let s = self
+            .0
+            .lock()
+            .ok()
+            .and_then(|mut v| v.pop())
+            .unwrap_or_else(Scratch::new);
+        Lease {
+            s: Some(s),
+            pool: self,
+        }
+    }
+}
+
+impl Drop for Lease<'_> {
+    fn drop(&mut self) {
+        if let (Some(s), Ok(mut v)) = (self.s.take(), self.pool.0.lock()) {
+            v.push(s);
+        }
+    }
+}
+
+/// Everything a tile needs.
+struct Ctx<'a> {
+    k: &'a Kernel<'a>,
+    frame: &'a RayFrame,
+    plan: &'a FramePlan<'a>,
+    opts: &'a RenderOptions,
+    skip: u8,
+    gc: u8,
+}
+
+/// Renders the frame's pixels on the current rayon pool with backend `isa` (available on this CPU).
+///
+/// # Panics
+/// When a brick's window does not fit `i32` offsets (the caller checks [`fits`] first).
+pub(crate) fn render(
+    k: &Kernel,
+    frame: &RayFrame,
+    plan: &FramePlan,
+    opts: &RenderOptions,
+    isa: Isa,
+    pool: &ScratchPool,
+    counters: &mut Counters,
+) -> Vec<[f32; 4]> {
+    let tile = opts.tile.max(1);
+    let (w, h) = (frame.width, frame.height);
+    let tiles_x = w.div_ceil(tile);
+    let tiles: Vec<usize> = (0..tiles_x * h.div_ceil(tile)).collect();
+    let ctx = Ctx {
+        k,
+        frame,
+        plan,
+        opts,
+        skip: match opts.skip {
+            Skip::None => SKIP_NONE,
+            Skip::Bricks => SKIP_BRICKS,
+            Skip::Octree => SKIP_OCTREE,
+            Skip::All => SKIP_ALL,
+        },
+        gc: match opts.gradient_cache {
+            GradientCache::None => GC_NONE,
+            GradientCache::Cell => GC_CELL,
+            GradientCache::Brick => GC_BRICK,
+        },
+    };
+    let results: Vec<(usize, Vec<[f32; 4]>, Counters)> = tiles
+        .par_iter()
+        .map_init(
+            || pool.lease(),
+            |lease, &t| {
+                let sc = lease.s.as_mut().expect("leased");
+                let rect = Rect {
+                    x0: ((t % tiles_x) * tile) as i32,
+                    y0: ((t / tiles_x) * tile) as i32,
+                    x1: (((t % tiles_x) + 1) * tile).min(w) as i32 - 1,
+                    y1: (((t / tiles_x) + 1) * tile).min(h) as i32 - 1,
+                };
+                dispatch(
+                    isa,
+                    TileJob {
+                        ctx: &ctx,
+                        sc,
+                        rect,
+                    },
+                );
+                let px = sc
+                    .rays
+                    .iter()
+                    .map(|r| [r.acc[0], r.acc[1], r.acc[2], 1.0 - r.t])
+                    .collect();
+                (t, px, std::mem::take(&mut sc.counters))
+            },
+        )
+        .collect();
+    let mut out = vec![[0.0f32; 4]; w * h];
+    for (t, px, c) in results {
+        counters.add(&c);
+        let (x0, y0) = ((t % tiles_x) * tile, (t / tiles_x) * tile);
+        let tw = tile.min(w - x0);
+        for (row, chunk) in px.chunks(tw).enumerate() {
+            let o = (y0 + row) * w + x0;
+            out[o..o + tw].copy_from_slice(chunk);
+        }
+    }
+    out
+}
+
+/// True when every brick's window fits `i32` offsets (slices of up to about 8192 × 8192 voxels), which the
+/// vector gathers need.
+pub(crate) fn fits(bricks: &brickcast_volume::BrickAccess) -> bool {
+    // The farthest-apart neighbours are those of brick 0 (windows are translation-invariant in storage).
+    bricks.window(0).is_some()
+}
+
+struct TileJob<'a, 'b> {
+    ctx: &'a Ctx<'a>,
+    sc: &'b mut Scratch,
+    rect: Rect,
+}
+
+impl WithSimd for TileJob<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn with<S: Simd>(self, s: S) {
+        render_tile(s, self.ctx, self.sc, self.rect);
+    }
+}
+
+/// One tile: its rays set up, then every brick that may hold their samples, in order.
+#[inline(always)]
+fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect) {
+    let (k, frame, plan, opts) = (ctx.k, ctx.frame, ctx.plan, ctx.opts);
+    sc.rays.clear();
+    sc.live.clear();
+    let c = &mut sc.counters;
+    for py in rect.y0..=rect.y1 {
+        for px in rect.x0..=rect.x1 {
+            c.rays += 1;
+            let j = opts
+                .jitter
+                .map(|sd| jitter(px as usize, py as usize, sd))
+                .unwrap_or(0.0);
+            let origin = frame.ray_origin(px as usize, py as usize);
+            let mut ray = Ray {
+                setup: match k.setup(origin, frame.dir, j) {
+                    Some(r) => r,
+                    None => {
+                        sc.rays.push(Ray::missed(px as u32, py as u32));
+                        continue;
+                    }
+                },
+                k: 0,
+                acc: [0.0; 3],
+                t: 1.0,
+                px: px as u32,
+                py: py as u32,
+                ended: false,
+                opaque: false,
+            };
+            let r = ray.setup;
+            if let Some(z) = &plan.zbuf {
+                let depth = z.depth[py as usize * z.width + px as usize];
+                if depth == f32::INFINITY {
+                    // No visible node projects onto this pixel: the ray is never traced.
+                    c.skipped_projection += r.k_end as u64;
+                    ray.ended = true;
+                } else {
+                    // Start one sample before the first depth (margin for rounding).
+                    let k0 = ((depth - r.t0) / k.step - j).floor() - 1.0;
+                    if k0 > 0.0 {
+                        ray.k = (k0 as u32).min(r.k_end);
+                        c.skipped_projection += ray.k as u64;
+                    }
+                }
+            }
+            if !ray.ended {
+                c.rays_traced += 1;
+                sc.live.push(sc.rays.len() as u32);
+            }
+            sc.rays.push(ray);
+        }
+    }
+    for &(b, brect) in &plan.bricks {
+        if sc.live.is_empty() {
+            break;
+        }
+        if !brect.overlaps(&rect) {
+            continue;
+        }
+        let b = b as usize;
+        let bc = [
+            b % plan.brick_counts[0],
+            (b / plan.brick_counts[0]) % plan.brick_counts[1],
+            b / (plan.brick_counts[0] * plan.brick_counts[1]),
+        ];
+        let window = k.bricks.window(b).expect("windows fit (checked per frame)");
+        let nodes = plan.class.brick_nodes(b);
+        let cic = CicView::new(
+            if ctx.skip == SKIP_ALL {
+                plan.cic.brick_bits(b)
+            } else {
+                None
+            },
+            sc.snapshot.take().unwrap_or_else(|| Box::new([0; 1024])),
+        );
+        let mut bp = BrickPass {
+            base: bc.map(|v| (v * BRICK) as i32),
+            tables: sample::window_tables(&window),
+            window,
+            words: march::node_words(&nodes),
+            nodes,
+            steps: sample::StepCache::new(),
+            cic,
+        };
+        sc.cache.begin_brick();
+        sc.memo.clear();
+        sc.counters.bricks_visited += 1;
+        let mut finished = false;
+        for li in 0..sc.live.len() {
+            let id = sc.live[li];
+            let ray = &sc.rays[id as usize];
+            if !brect.contains(ray.px as i32, ray.py as i32) {
+                continue;
+            }
+            sc.counters.march_calls += 1;
+            loop {
+                let ray = &mut sc.rays[id as usize];
+                if ray.finished() {
+                    break;
+                }
+                let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
+                let t0 = crate::simd::cycles();
+                let outcome = match ctx.skip {
+                    SKIP_NONE => {
+                        march::march::<S, SKIP_NONE>(s, k, class, ray, id, &mut bp, buf, cc)
+                    }
+                    SKIP_BRICKS => {
+                        march::march::<S, SKIP_BRICKS>(s, k, class, ray, id, &mut bp, buf, cc)
+                    }
+                    SKIP_OCTREE => {
+                        march::march::<S, SKIP_OCTREE>(s, k, class, ray, id, &mut bp, buf, cc)
+                    }
+                    _ => march::march::<S, SKIP_ALL>(s, k, class, ray, id, &mut bp, buf, cc),
+                };
+                cc.stage_cycles[0] += crate::simd::cycles() - t0;
+                if outcome != Marched::Full {
+                    finished |= outcome == Marched::Ended;
+                    break;
+                }
+                finished |= chunk(s, ctx, &mut bp, sc);
+            }
+        }
+        finished |= chunk(s, ctx, &mut bp, sc);
+        let (marked, snapshot) = bp.cic.finish();
+        sc.counters.cic_marked += marked;
+        sc.snapshot = Some(snapshot);
+        if finished {
+            let rays = &sc.rays;
+            sc.live.retain(|&i| !rays[i as usize].finished());
+        }
+    }
+}
+
+/// Stages 2–4 on the chunk's samples, which it then empties.
+#[inline(always)]
+fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool {
+    let k = ctx.k;
+    let (buf, c) = (&mut sc.samples, &mut sc.counters);
+    if buf.len == 0 {
+        return false;
+    }
+    c.chunks += 1;
+    let t0 = crate::simd::cycles();
+    match ctx.skip {
+        SKIP_ALL => classify::classify::<S, SKIP_ALL>(s, k, ctx.plan.visibility, bp, buf, c),
+        _ => classify::classify::<S, SKIP_NONE>(s, k, ctx.plan.visibility, bp, buf, c),
+    }
+    let t1 = crate::simd::cycles();
+    let (cache, memo) = (&mut sc.cache, &mut sc.memo);
+    match ctx.gc {
+        GC_NONE => shade::shade::<S, GC_NONE>(s, k, bp, buf, cache, memo, c),
+        GC_CELL => shade::shade::<S, GC_CELL>(s, k, bp, buf, cache, memo, c),
+        _ => shade::shade::<S, GC_BRICK>(s, k, bp, buf, cache, memo, c),
+    }
+    let t2 = crate::simd::cycles();
+    let opaque = integrate::integrate(k, buf, &mut sc.rays, c);
+    let t3 = crate::simd::cycles();
+    c.stage_cycles[1] += t1 - t0;
+    c.stage_cycles[2] += t2 - t1;
+    c.stage_cycles[3] += t3 - t2;
+    buf.len = 0;
+    opaque
+}
+
+impl Ray {
+    /// A pixel whose ray misses the volume.
+    fn missed(px: u32, py: u32) -> Self {
+        Ray {
+            setup: crate::kernel::RaySetup {
+                t0: 0.0,
+                k_end: 0,
+                p0: [0; 3],
+                d_fix: [0; 3],
+                exit_a: [0.0; 3],
+                exit_b: [0.0; 3],
+                far: [0; 3],
+            },
+            k: 0,
+            acc: [0.0; 3],
+            t: 1.0,
+            px,
+            py,
+            ended: true,
+            opaque: false,
+        }
+    }
+}

@@ -1,0 +1,551 @@
+//! Sampling in SIMD lanes: sample positions, a cell's corners, trilinear interpolation, the classification
+//! lookups, gradients at grid points and shading.
+//!
+//! Each function computes, lane by lane, exactly the IEEE operations of its scalar counterpart in
+//! [`crate::kernel`] and [`crate::gradient`], in the same order, so that every backend gives the reference
+//! image bit for bit. Lanes outside the mask a function is given compute garbage that nobody reads (their
+//! gathers read nothing or read clamped, valid memory).
+
+use crate::gradient::GradientFilter;
+use crate::simd::Simd;
+use crate::tf::Lut;
+use brickcast_volume::BrickWindow;
+
+/// `2^-24`: the weight of one fraction bit kept from a fixed-point position (see [`crate::kernel::weights_of`]).
+const FRACTION_UNIT: f32 = 1.0 / (1u32 << 24) as f32;
+
+/// The samples of one batch: per axis the cell (the integer part of the 32.32 fixed-point position) and the
+/// 32 fraction bits.
+pub(crate) struct LanePos<S: Simd> {
+    pub cell: [S::I; 3],
+    pub frac: [S::I; 3],
+}
+
+/// `lane · d_fix` for the lanes of a batch, split into the high and low 32 bits, per axis: added to the
+/// position of a batch's first sample they give every lane's position in exact integer arithmetic.
+pub(crate) struct LaneSteps<S: Simd> {
+    hi: [S::I; 3],
+    lo: [S::I; 3],
+}
+
+/// [`LaneSteps`] as plain lane arrays for the last step asked for: the rays of a parallel projection share
+/// their step, so the offsets are computed once per brick pass instead of once per ray.
+pub(crate) struct StepCache {
+    key: Option<[i64; 3]>,
+    hi: [[i32; 16]; 3],
+    lo: [[i32; 16]; 3],
+}
+
+impl StepCache {
+    pub fn new() -> Self {
+        Self {
+            key: None,
+            hi: [[0; 16]; 3],
+            lo: [[0; 16]; 3],
+        }
+    }
+
+    /// The lane offsets of a ray whose step is `d_fix` (fixed point).
+    #[inline(always)]
+    pub fn get<S: Simd>(&mut self, s: S, d_fix: [i64; 3]) -> LaneSteps<S> {
+        if self.key != Some(d_fix) {
+            for a in 0..3 {
+                for l in 0..S::LANES {
+                    let v = d_fix[a] * l as i64;
+                    self.hi[a][l] = (v >> 32) as i32;
+                    self.lo[a][l] = v as u32 as i32;
+                }
+            }
+            self.key = Some(d_fix);
+        }
+        LaneSteps {
+            hi: [
+                s.i_load(&self.hi[0]),
+                s.i_load(&self.hi[1]),
+                s.i_load(&self.hi[2]),
+            ],
+            lo: [
+                s.i_load(&self.lo[0]),
+                s.i_load(&self.lo[1]),
+                s.i_load(&self.lo[2]),
+            ],
+        }
+    }
+}
+
+/// Positions of samples `k, k + 1, …` when sample `k` lies at fixed-point `p`.
+#[inline(always)]
+pub(crate) fn positions<S: Simd>(s: S, p: [i64; 3], st: &LaneSteps<S>) -> LanePos<S> {
+    let one = s.i_splat(1);
+    let zero = s.i_splat(0);
+    let mut cell = [zero; 3];
+    let mut frac = [zero; 3];
+    for a in 0..3 {
+        let lo_k = s.i_splat(p[a] as u32 as i32);
+        let lo = lo_k + st.lo[a];
+        // An unsigned wrap of the low word carries into the high word.
+        let carry = s.i_lt_u(lo, lo_k);
+        cell[a] = s.i_splat((p[a] >> 32) as i32) + st.hi[a] + s.i_select(carry, one, zero);
+        frac[a] = lo;
+    }
+    LanePos { cell, frac }
+}
+
+/// Trilinear weights from the fraction bits: the top 24 bits, exact in `f32`.
+#[inline(always)]
+pub(crate) fn weights<S: Simd>(s: S, frac: &[S::I; 3]) -> [S::F; 3] {
+    let unit = s.f_splat(FRACTION_UNIT);
+    [
+        s.i_to_f(s.i_shr::<8>(frac[0])) * unit,
+        s.i_to_f(s.i_shr::<8>(frac[1])) * unit,
+        s.i_to_f(s.i_shr::<8>(frac[2])) * unit,
+    ]
+}
+
+/// `a + (b − a)·t`.
+#[inline(always)]
+fn lerp<S: Simd>(a: S::F, b: S::F, t: S::F) -> S::F {
+    a + (b - a) * t
+}
+
+/// Trilinear interpolation of corner values (corner `i` at offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`).
+#[inline(always)]
+pub(crate) fn trilerp<S: Simd>(v: &[S::F; 8], f: &[S::F; 3]) -> S::F {
+    let x00 = lerp::<S>(v[0], v[1], f[0]);
+    let x10 = lerp::<S>(v[2], v[3], f[0]);
+    let x01 = lerp::<S>(v[4], v[5], f[0]);
+    let x11 = lerp::<S>(v[6], v[7], f[0]);
+    let y0 = lerp::<S>(x00, x10, f[1]);
+    let y1 = lerp::<S>(x01, x11, f[1]);
+    lerp::<S>(y0, y1, f[2])
+}
+
+/// Low and high `u16` of gathered pairs.
+#[inline(always)]
+fn split<S: Simd>(s: S, p: S::I) -> (S::I, S::I) {
+    (p & s.i_splat(0xffff), s.i_shr::<16>(p))
+}
+
+/// `t[o + i]` per active lane, zero-extended: a pair read, taking the high half for the storage's last element
+/// (where a pair starting there would run past the end).
+#[inline(always)]
+pub(crate) fn gather_u16<S: Simd>(s: S, t: &[u16], o: usize, i: S::I, m: S::M) -> S::I {
+    let last = i32::try_from(t.len() - 1 - o).unwrap_or(i32::MAX);
+    let at_last = s.i_eq(i, s.i_splat(last));
+    let p = s.gather_u16x2(t, o, i - s.i_select(at_last, s.i_splat(1), s.i_splat(0)), m);
+    let (lo, hi) = split(s, p);
+    s.i_select(at_last, hi, lo)
+}
+
+/// A brick window's offset tables as `u32` (the gathers' element type), per axis, indexed by local `l + 1`.
+pub(crate) type WindowTables = [[u32; brickcast_volume::WINDOW_EDGE]; 3];
+
+/// The window tables of `w` for [`gather_u32`](Simd::gather_u32).
+pub(crate) fn window_tables(w: &BrickWindow) -> WindowTables {
+    [w.ox, w.oy, w.oz].map(|t| t.map(|v| v as u32))
+}
+
+/// Stored values at the eight corners of the cells at brick-local `l` (each `0 ..= 31` in active lanes).
+#[inline(always)]
+pub(crate) fn corners<S: Simd>(
+    s: S,
+    data: &[u16],
+    w: &BrickWindow,
+    l: &[S::I; 3],
+    m: S::M,
+) -> [S::I; 8] {
+    let rel = l[0] + s.i_shl::<5>(l[1]) + s.i_shl::<10>(l[2]);
+    let edge = s.i_splat(31);
+    let inner = s.i_lt_u(l[0], edge) & s.i_lt_u(l[1], edge) & s.i_lt_u(l[2], edge);
+    let o = w.origin;
+    if s.m_bits(m & !inner) == 0 {
+        // Every cell inside the brick: the corners lie at constant strides, x neighbours paired in one read.
+        let (v0, v1) = split(s, s.gather_u16x2(data, o, rel, m));
+        let (v2, v3) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(32), m));
+        let (v4, v5) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(1024), m));
+        let (v6, v7) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(1056), m));
+        return [v0, v1, v2, v3, v4, v5, v6, v7];
+    }
+    // Some cell at the brick's far faces: its +1 neighbours lie in the next brick (or, at the volume's end,
+    // are the cell's own voxels).
+    let dx = s.i_select(s.i_eq(l[0], edge), s.i_splat(w.step31[0]), s.i_splat(1));
+    let dy = s.i_select(s.i_eq(l[1], edge), s.i_splat(w.step31[1]), s.i_splat(32));
+    let dz = s.i_select(s.i_eq(l[2], edge), s.i_splat(w.step31[2]), s.i_splat(1024));
+    [
+        gather_u16(s, data, o, rel, m),
+        gather_u16(s, data, o, rel + dx, m),
+        gather_u16(s, data, o, rel + dy, m),
+        gather_u16(s, data, o, rel + dx + dy, m),
+        gather_u16(s, data, o, rel + dz, m),
+        gather_u16(s, data, o, rel + dx + dz, m),
+        gather_u16(s, data, o, rel + dy + dz, m),
+        gather_u16(s, data, o, rel + dx + dy + dz, m),
+    ]
+}
+
+/// The corners as floats and their range `(min, max)`.
+#[inline(always)]
+pub(crate) fn corner_floats<S: Simd>(s: S, v: &[S::I; 8]) -> ([S::F; 8], S::F, S::F) {
+    let mut vf = [s.f_splat(0.0); 8];
+    for i in 0..8 {
+        vf[i] = s.i_to_f(v[i]);
+    }
+    // Pairwise, as the scalar `corner_range`.
+    let mn = s.f_min(
+        s.f_min(s.f_min(vf[0], vf[1]), s.f_min(vf[2], vf[3])),
+        s.f_min(s.f_min(vf[4], vf[5]), s.f_min(vf[6], vf[7])),
+    );
+    let mx = s.f_max(
+        s.f_max(s.f_max(vf[0], vf[1]), s.f_max(vf[2], vf[3])),
+        s.f_max(s.f_max(vf[4], vf[5]), s.f_max(vf[6], vf[7])),
+    );
+    (vf, mn, mx)
+}
+
+/// Post-classification: the interpolated value clamped to the corners' range (what the colour lookup needs
+/// again) and its opacity.
+#[inline(always)]
+pub(crate) fn classify_post<S: Simd>(
+    s: S,
+    lut: &Lut,
+    vf: &[S::F; 8],
+    mn: S::F,
+    mx: S::F,
+    f: &[S::F; 3],
+) -> (S::F, S::F) {
+    let v = s.f_min(s.f_max(trilerp::<S>(vf, f), mn), mx);
+    let x = v - s.f_splat(lut.lo as f32);
+    let i = s.f_to_i(x);
+    let fr = x - s.i_to_f(i);
+    let (a0, a1) = s.gather_f32x2(&lut.alpha, i);
+    (v, lerp::<S>(a0, a1, fr))
+}
+
+/// Post-classification colour of value `v` (as [`classify_post`] returned it).
+#[inline(always)]
+pub(crate) fn color_post<S: Simd>(s: S, lut: &Lut, v: S::F) -> [S::F; 3] {
+    let x = v - s.f_splat(lut.lo as f32);
+    let i = s.f_to_i(x);
+    let fr = x - s.i_to_f(i);
+    let (r0, r1) = s.gather_f32x2(&lut.red, i);
+    let (g0, g1) = s.gather_f32x2(&lut.green, i);
+    let (b0, b1) = s.gather_f32x2(&lut.blue, i);
+    [
+        lerp::<S>(r0, r1, fr),
+        lerp::<S>(g0, g1, fr),
+        lerp::<S>(b0, b1, fr),
+    ]
+}
+
+/// Pre-classification opacity: the corners' opacities, interpolated.
+#[inline(always)]
+pub(crate) fn classify_pre<S: Simd>(
+    s: S,
+    lut: &Lut,
+    v: &[S::I; 8],
+    f: &[S::F; 3],
+    m: S::M,
+) -> S::F {
+    let lo = s.i_splat(lut.lo as i32);
+    let mut al = [s.f_splat(0.0); 8];
+    for i in 0..8 {
+        al[i] = s.gather_f32(&lut.alpha, v[i] - lo, m);
+    }
+    trilerp::<S>(&al, f)
+}
+
+/// Pre-classification colour: the corners' opacity-weighted colours, interpolated, over the opacity `a`.
+#[inline(always)]
+pub(crate) fn color_pre<S: Simd>(
+    s: S,
+    lut: &Lut,
+    v: &[S::I; 8],
+    f: &[S::F; 3],
+    a: S::F,
+    m: S::M,
+) -> [S::F; 3] {
+    let lo = s.i_splat(lut.lo as i32);
+    let zero = s.f_splat(0.0);
+    let mut idx = [s.i_splat(0); 8];
+    let mut al = [zero; 8];
+    for i in 0..8 {
+        idx[i] = v[i] - lo;
+        al[i] = s.gather_f32(&lut.alpha, idx[i], m);
+    }
+    let mut out = [zero; 3];
+    for (ch, t) in [&lut.red, &lut.green, &lut.blue].into_iter().enumerate() {
+        let mut w = [zero; 8];
+        for i in 0..8 {
+            w[i] = s.gather_f32(t, idx[i], m) * al[i];
+        }
+        out[ch] = trilerp::<S>(&w, f) / a;
+    }
+    out
+}
+
+/// Neumann's weights of edge and corner neighbours, as [`crate::gradient`] has them.
+const INV_SQRT2: f32 = std::f32::consts::FRAC_1_SQRT_2;
+const INV_SQRT3: f32 = 0.577_350_26;
+const NEUMANN_NORM: f32 = 2.0 + 8.0 * INV_SQRT2 + 8.0 * INV_SQRT3;
+
+/// Sobel or Neumann from the 3³ neighbourhood `n[dz · 9 + dy · 3 + dx]` (offsets −1, 0, +1), in the operation
+/// order of the scalar `combine27`.
+#[inline(always)]
+pub(crate) fn combine27<S: Simd>(s: S, n: &[S::F; 27], filter: GradientFilter) -> [S::F; 3] {
+    // d[a][b]: the central difference along the axis at the other two axes' offsets a, b (n[z][y][x]).
+    let zero = s.f_splat(0.0);
+    let mut dx = [[zero; 3]; 3];
+    let mut dy = [[zero; 3]; 3];
+    let mut dz = [[zero; 3]; 3];
+    for a in 0..3 {
+        for b in 0..3 {
+            dx[a][b] = n[a * 9 + b * 3 + 2] - n[a * 9 + b * 3];
+            dy[a][b] = n[a * 9 + 6 + b] - n[a * 9 + b];
+            dz[a][b] = n[18 + a * 3 + b] - n[a * 3 + b];
+        }
+    }
+    let (w, norm) = match filter {
+        GradientFilter::Sobel => ([4.0f32, 2.0, 1.0], 32.0f32),
+        _ => ([1.0, INV_SQRT2, INV_SQRT3], NEUMANN_NORM),
+    };
+    let w = [s.f_splat(w[0]), s.f_splat(w[1]), s.f_splat(w[2])];
+    let norm = s.f_splat(norm);
+    [
+        combine3::<S>(&dx, &w, norm),
+        combine3::<S>(&dy, &w, norm),
+        combine3::<S>(&dz, &w, norm),
+    ]
+}
+
+/// One component of [`combine27`]: centre line, edge lines, corner lines, weighted.
+#[inline(always)]
+fn combine3<S: Simd>(d: &[[S::F; 3]; 3], w: &[S::F; 3], norm: S::F) -> S::F {
+    let edges = d[0][1] + d[2][1] + d[1][0] + d[1][2];
+    let corners = d[0][0] + d[0][2] + d[2][0] + d[2][2];
+    (w[0] * d[1][1] + w[1] * edges + w[2] * corners) / norm
+}
+
+/// The low `u16` of the pair at `o + rel + d`, as a float (a neighbour read inside the brick).
+#[inline(always)]
+fn pair_at<S: Simd>(s: S, data: &[u16], o: usize, rel: S::I, d: i32, m: S::M) -> (S::F, S::F) {
+    let (a, b) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(d), m));
+    (s.i_to_f(a), s.i_to_f(b))
+}
+
+/// Gradients (stored units per voxel, voxel axes) at the grid points `g` (brick-local, each `0 ..= 32`) of the
+/// brick of window `w`, as [`crate::gradient::gradient_at`] computes them.
+#[inline(always)]
+pub(crate) fn gradients<S: Simd>(
+    s: S,
+    data: &[u16],
+    w: &BrickWindow,
+    tables: &WindowTables,
+    filter: GradientFilter,
+    g: &[S::I; 3],
+    m: S::M,
+) -> [S::F; 3] {
+    let o = w.origin;
+    let one = s.i_splat(1);
+    let thirty = s.i_splat(30);
+    let interior =
+        s.i_lt_u(g[0] - one, thirty) & s.i_lt_u(g[1] - one, thirty) & s.i_lt_u(g[2] - one, thirty);
+    let zero = s.f_splat(0.0);
+    if s.m_bits(m & !interior) == 0 {
+        // Every stencil inside the brick: neighbours at constant strides.
+        let rel = g[0] + s.i_shl::<5>(g[1]) + s.i_shl::<10>(g[2]);
+        if filter == GradientFilter::Central {
+            let half = s.f_splat(0.5);
+            let (xm, _) = pair_at(s, data, o, rel, -1, m);
+            let (xp, _) = pair_at(s, data, o, rel, 1, m);
+            let (ym, _) = pair_at(s, data, o, rel, -32, m);
+            let (yp, _) = pair_at(s, data, o, rel, 32, m);
+            let (zm, _) = pair_at(s, data, o, rel, -1024, m);
+            let (zp, _) = pair_at(s, data, o, rel, 1024, m);
+            return [(xp - xm) * half, (yp - ym) * half, (zp - zm) * half];
+        }
+        let mut n = [zero; 27];
+        for dz in 0..3 {
+            for dy in 0..3 {
+                let row = (dy as i32 - 1) * 32 + (dz as i32 - 1) * 1024;
+                let (a, b) = pair_at(s, data, o, rel, row - 1, m);
+                let (c, _) = pair_at(s, data, o, rel, row + 1, m);
+                n[dz * 9 + dy * 3] = a;
+                n[dz * 9 + dy * 3 + 1] = b;
+                n[dz * 9 + dy * 3 + 2] = c;
+            }
+        }
+        return combine27(s, &n, filter);
+    }
+    // Some stencil reaches a neighbour brick: offsets per axis from the window's tables (local g + d − 1 is
+    // table index g + d).
+    let mut off = [[s.i_splat(0); 3]; 3];
+    for a in 0..3 {
+        for d in 0..3 {
+            off[a][d] = s.gather_u32(&tables[a], g[a] + s.i_splat(d as i32), m);
+        }
+    }
+    if filter == GradientFilter::Central {
+        let half = s.f_splat(0.5);
+        let xm = read_at(s, data, o, &off, 0, 1, 1, m);
+        let xp = read_at(s, data, o, &off, 2, 1, 1, m);
+        let ym = read_at(s, data, o, &off, 1, 0, 1, m);
+        let yp = read_at(s, data, o, &off, 1, 2, 1, m);
+        let zm = read_at(s, data, o, &off, 1, 1, 0, m);
+        let zp = read_at(s, data, o, &off, 1, 1, 2, m);
+        return [(xp - xm) * half, (yp - ym) * half, (zp - zm) * half];
+    }
+    let mut n = [zero; 27];
+    for z in 0..3 {
+        for y in 0..3 {
+            for x in 0..3 {
+                n[z * 9 + y * 3 + x] = read_at(s, data, o, &off, x, y, z, m);
+            }
+        }
+    }
+    combine27(s, &n, filter)
+}
+
+/// The run of voxels `(x0 + dx − 1 + lane, gy + dy − 1, gz + dz − 1)` as floats, `row` as in [`gradients_row`].
+#[inline(always)]
+fn row_at<S: Simd>(
+    s: S,
+    data: &[u16],
+    row: &[[usize; 3]; 3],
+    x0: usize,
+    dz: usize,
+    dy: usize,
+    dx: usize,
+) -> S::F {
+    s.i_to_f(s.load_u16(data, row[dz][dy] + x0 + dx - 1))
+}
+
+/// Gradients at the grid points `(x0 + lane, gy, gz)` of a brick, for a run whose x stencils stay inside the
+/// brick (every lane's x in `1 ..= 30`), read with plain vector loads: each neighbour of the run is a run of
+/// consecutive voxels. `row[dz][dy]` is the storage index of voxel `(0, gy + dy − 1, gz + dz − 1)` (from the
+/// window's tables, so the rows may lie in neighbour bricks). Lanes past the run are not to be used.
+///
+/// # Panics
+/// When a load would leave `data` (the caller checks [`row_fits`]).
+#[inline(always)]
+pub(crate) fn gradients_row<S: Simd>(
+    s: S,
+    data: &[u16],
+    row: &[[usize; 3]; 3],
+    x0: usize,
+    filter: GradientFilter,
+) -> [S::F; 3] {
+    if filter == GradientFilter::Central {
+        let half = s.f_splat(0.5);
+        return [
+            (row_at(s, data, row, x0, 1, 1, 2) - row_at(s, data, row, x0, 1, 1, 0)) * half,
+            (row_at(s, data, row, x0, 1, 2, 1) - row_at(s, data, row, x0, 1, 0, 1)) * half,
+            (row_at(s, data, row, x0, 2, 1, 1) - row_at(s, data, row, x0, 0, 1, 1)) * half,
+        ];
+    }
+    let mut n = [s.f_splat(0.0); 27];
+    for dz in 0..3 {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                n[dz * 9 + dy * 3 + dx] = row_at(s, data, row, x0, dz, dy, dx);
+            }
+        }
+    }
+    combine27(s, &n, filter)
+}
+
+/// True when [`gradients_row`]'s loads for runs of `lanes` from `x0 ≥ 1` stay inside a slice of `len`.
+#[inline(always)]
+pub(crate) fn row_fits(len: usize, row: &[[usize; 3]; 3], x0: usize, lanes: usize) -> bool {
+    row.iter().flatten().all(|&r| r + x0 + 1 + lanes <= len)
+}
+
+/// The voxel at table offsets `(x, y, z)` of `off` (per axis, the offsets of local g − 1, g, g + 1), as a float.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn read_at<S: Simd>(
+    s: S,
+    data: &[u16],
+    o: usize,
+    off: &[[S::I; 3]; 3],
+    x: usize,
+    y: usize,
+    z: usize,
+    m: S::M,
+) -> S::F {
+    s.i_to_f(gather_u16(s, data, o, off[0][x] + off[1][y] + off[2][z], m))
+}
+
+/// Shading constants as lanes.
+pub(crate) struct LaneShade<S: Simd> {
+    /// `m[i][j]` of the voxel-gradient-to-normal matrix.
+    m: [[S::F; 3]; 3],
+    light: [S::F; 3],
+    ka: S::F,
+    kd: S::F,
+    /// `ka + kd`: the factor of a sample without a surface orientation.
+    flat: S::F,
+}
+
+impl<S: Simd> LaneShade<S> {
+    /// The lanes of `p`.
+    #[inline(always)]
+    pub fn new(s: S, p: &crate::kernel::ShadeParams) -> Self {
+        let c = [
+            p.ncol[0].to_array(),
+            p.ncol[1].to_array(),
+            p.ncol[2].to_array(),
+        ];
+        let mut m = [[s.f_splat(0.0); 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                // `ncol[j]` holds column j: lane i is row i.
+                m[i][j] = s.f_splat(c[j][i]);
+            }
+        }
+        Self {
+            m,
+            light: [
+                s.f_splat(p.light[0]),
+                s.f_splat(p.light[1]),
+                s.f_splat(p.light[2]),
+            ],
+            ka: s.f_splat(p.ka),
+            kd: s.f_splat(p.kd),
+            flat: s.f_splat(p.ka + p.kd),
+        }
+    }
+}
+
+/// Blinn–Phong with a headlight of colour `rgb` with the (interpolated) gradient `g`, as
+/// [`crate::kernel::Kernel::shade_gradient`].
+#[inline(always)]
+pub(crate) fn shade<S: Simd>(
+    s: S,
+    p: &LaneShade<S>,
+    spec: &[f32],
+    rgb: [S::F; 3],
+    g: [S::F; 3],
+) -> [S::F; 3] {
+    let m = &p.m;
+    // Row i: n[i][2]·g2 + (n[i][1]·g1 + n[i][0]·g0), the packed scalar order.
+    let w = [
+        m[0][2] * g[2] + (m[0][1] * g[1] + m[0][0] * g[0]),
+        m[1][2] * g[2] + (m[1][1] * g[1] + m[1][0] * g[0]),
+        m[2][2] * g[2] + (m[2][1] * g[1] + m[2][0] * g[0]),
+    ];
+    let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    let flat = s.f_lt(len2, s.f_splat(1e-12));
+    let l = &p.light;
+    let ndl = s.f_abs((w[0] * l[0] + w[1] * l[1] + w[2] * l[2]) / s.f_sqrt(len2));
+    let ndl = s.f_min(ndl, s.f_splat(1.0));
+    let diffuse = p.ka + p.kd * ndl;
+    let x = ndl * s.f_splat(crate::kernel::SPEC_STEPS as f32);
+    let i = s.f_to_i(x);
+    let (s0, s1) = s.gather_f32x2(spec, i);
+    let sp = lerp::<S>(s0, s1, x - s.i_to_f(i));
+    [
+        s.f_select(flat, rgb[0] * p.flat, rgb[0] * diffuse + sp),
+        s.f_select(flat, rgb[1] * p.flat, rgb[1] * diffuse + sp),
+        s.f_select(flat, rgb[2] * p.flat, rgb[2] * diffuse + sp),
+    ]
+}

@@ -1,0 +1,184 @@
+//! Every vector backend against the scalar one, operation by operation, bit for bit; and the gathers' clamps.
+//! Backends the CPU lacks are skipped with a printed reason.
+
+use super::*;
+
+fn rng(seed: u64) -> impl FnMut() -> f64 {
+    brickcast_testing::uniform_rng(seed)
+}
+
+/// Runs `check` with every available vector backend.
+fn with_backends(check: impl Fn(&dyn Fn(Isa) -> bool)) {
+    check(&|isa| {
+        let ok = isa.available();
+        if !ok {
+            eprintln!("SKIP: {} not available on this CPU", isa.name());
+        }
+        ok
+    });
+}
+
+/// Lane-wise results of backend `s` for `n` random inputs, compared with the scalar backend.
+fn compare<S: Simd>(s: S) {
+    let sc = Scalar;
+    let mut r = rng(0x9e37_79b9_7f4a_7c15);
+    let n = S::LANES;
+    for round in 0..2000 {
+        let fa: Vec<f32> = (0..16).map(|_| (r() * 4000.0 - 2000.0) as f32).collect();
+        let mut fb: Vec<f32> = (0..16).map(|_| (r() * 4000.0 - 2000.0) as f32).collect();
+        if round % 3 == 0 {
+            fb[..4].copy_from_slice(&fa[..4]);
+        }
+        let ia: Vec<i32> = (0..16).map(|_| (r() * 1e9) as i32 - 500_000_000).collect();
+        let ib: Vec<i32> = (0..16).map(|_| (r() * 1e9) as i32 - 500_000_000).collect();
+        let bits = (r() * 65536.0) as u32 & ((1 << n) - 1) as u32;
+        let (a, b) = (s.f_load(&fa), s.f_load(&fb));
+        let (x, y) = (s.i_load(&ia), s.i_load(&ib));
+        let m = s.m_from_bits(bits);
+        let fl = |v: S::F| s.f_lanes(v);
+        let il = |v: S::I| s.i_lanes(v);
+        for l in 0..n {
+            let (p, q) = (fa[l], fb[l]);
+            let (u, v) = (super::scalar::W(ia[l]), super::scalar::W(ib[l]));
+            let eqf = |got: f32, want: f32, what: &str| {
+                assert_eq!(got.to_bits(), want.to_bits(), "{what} lane {l}: {p} {q}")
+            };
+            eqf(fl(a + b)[l], p + q, "add");
+            eqf(fl(a - b)[l], p - q, "sub");
+            eqf(fl(a * b)[l], p * q, "mul");
+            eqf(fl(a / b)[l], p / q, "div");
+            eqf(fl(s.f_min(a, b))[l], sc.f_min(p, q), "min");
+            eqf(fl(s.f_max(a, b))[l], sc.f_max(p, q), "max");
+            eqf(
+                fl(s.f_sqrt(s.f_abs(a)))[l],
+                sc.f_sqrt(sc.f_abs(p)),
+                "sqrt abs",
+            );
+            eqf(fl(s.i_to_f(x))[l], sc.i_to_f(u), "i_to_f");
+            assert_eq!(il(s.f_to_i(a))[l], sc.f_to_i(p).0, "f_to_i");
+            assert_eq!(s.m_bits(s.f_lt(a, b)) >> l & 1 == 1, p < q, "lt");
+            assert_eq!(s.m_bits(s.f_gt(a, b)) >> l & 1 == 1, p > q, "gt");
+            let mb = bits >> l & 1 == 1;
+            eqf(fl(s.f_select(m, a, b))[l], sc.f_select(mb, p, q), "select");
+            assert_eq!(il(x + y)[l], (u + v).0, "iadd");
+            assert_eq!(il(x - y)[l], (u - v).0, "isub");
+            assert_eq!(il(x & y)[l], (u & v).0);
+            assert_eq!(il(x | y)[l], (u | v).0);
+            assert_eq!(il(x ^ y)[l], (u ^ v).0);
+            assert_eq!(il(s.i_shl::<7>(x))[l], sc.i_shl::<7>(u).0, "shl");
+            assert_eq!(il(s.i_shr::<9>(x))[l], sc.i_shr::<9>(u).0, "shr");
+            let sh = s.i_splat(13);
+            assert_eq!(
+                il(s.i_shrv(x, sh))[l],
+                sc.i_shrv(u, super::scalar::W(13)).0,
+                "shrv"
+            );
+            assert_eq!(s.m_bits(s.i_eq(x, x)) >> l & 1, 1);
+            assert_eq!(
+                s.m_bits(s.i_lt_u(x, y)) >> l & 1 == 1,
+                sc.i_lt_u(u, v),
+                "lt_u"
+            );
+            assert_eq!(il(s.i_select(m, x, y))[l], sc.i_select(mb, u, v).0);
+        }
+        assert_eq!(s.m_bits(m), bits);
+        let mut out = [7.0f32; 17];
+        s.f_store_n(a, &mut out, n - 1);
+        assert!(out[..n - 1]
+            .iter()
+            .zip(&fa)
+            .all(|(o, v)| o.to_bits() == v.to_bits()));
+        assert!(
+            out[n - 1..].iter().all(|&o| o == 7.0),
+            "f_store_n wrote past n"
+        );
+        assert_eq!(s.m_bits(s.m_first(n / 2)), (1 << (n / 2)) - 1);
+        // Compress keeps the set lanes' values in order.
+        let c = fl(s.f_compress(m, a));
+        let ci = il(s.i_compress(m, x));
+        let mut j = 0;
+        for l in 0..n {
+            if bits >> l & 1 == 1 {
+                assert_eq!(c[j].to_bits(), fa[l].to_bits(), "compress");
+                assert_eq!(ci[j], ia[l]);
+                j += 1;
+            }
+        }
+        // Table lookups and gathers, including indices that must be clamped.
+        let t16: [i32; 16] = std::array::from_fn(|i| ia[i] ^ 0x55);
+        let tf: Vec<f32> = (0..37).map(|i| i as f32 * 1.5 - 3.0).collect();
+        let tu: Vec<u32> = (0..37).map(|i| i * 7 + 1).collect();
+        let tu16: Vec<u16> = (0..41).map(|i| (i * 1000 + 7) as u16).collect();
+        let idx: Vec<i32> = (0..16).map(|_| (r() * 50.0) as i32 - 5).collect();
+        let iv = s.i_load(&idx);
+        let g = fl(s.gather_f32(&tf, iv, m));
+        let gu = il(s.gather_u32(&tu, iv, m));
+        let (g0, g1) = s.gather_f32x2(&tf, iv);
+        let (g0, g1) = (fl(g0), fl(g1));
+        let o = 9;
+        let gp = il(s.gather_u16x2(&tu16, o, iv, m));
+        let tb = il(s.table16(&t16, iv));
+        let lu = il(s.load_u16(&tu16, 3));
+        for l in 0..n {
+            let w = super::scalar::W(idx[l]);
+            let mb = bits >> l & 1 == 1;
+            assert_eq!(
+                g[l].to_bits(),
+                sc.gather_f32(&tf, w, mb).to_bits(),
+                "gather_f32 {}",
+                idx[l]
+            );
+            assert_eq!(gu[l], sc.gather_u32(&tu, w, mb).0, "gather_u32");
+            let (h0, h1) = sc.gather_f32x2(&tf, w);
+            assert_eq!((g0[l], g1[l]), (h0, h1), "gather_f32x2 {}", idx[l]);
+            assert_eq!(
+                gp[l],
+                sc.gather_u16x2(&tu16, o, w, mb).0,
+                "gather_u16x2 {}",
+                idx[l]
+            );
+            assert_eq!(tb[l], sc.table16(&t16, w).0, "table16");
+            assert_eq!(lu[l], tu16[3 + l] as i32, "load_u16");
+        }
+    }
+}
+
+#[test]
+fn vector_backends_equal_the_scalar_one() {
+    with_backends(|ok| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if ok(Isa::Avx2) {
+                compare(Avx2::detect().unwrap());
+            }
+            if ok(Isa::Avx512) {
+                compare(Avx512::detect().unwrap());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = ok;
+    });
+}
+
+#[test]
+fn scalar_gathers_clamp_into_the_slice() {
+    let s = Scalar;
+    let t = [1.0f32, 2.0, 3.0];
+    assert_eq!(s.gather_f32(&t, scalar::W(-1), true), 3.0);
+    assert_eq!(s.gather_f32(&t, scalar::W(99), true), 3.0);
+    assert_eq!(s.gather_f32(&t, scalar::W(99), false), 0.0);
+    assert_eq!(s.gather_f32x2(&t, scalar::W(7)), (2.0, 3.0));
+    let u = [1u16, 2, 3, 4];
+    assert_eq!(s.gather_u16x2(&u, 2, scalar::W(-9), true).0, 1 | 2 << 16);
+    assert_eq!(s.gather_u16x2(&u, 2, scalar::W(9), true).0, 3 | 4 << 16);
+}
+
+#[test]
+fn isa_names_parse_and_auto_resolves() {
+    for isa in [Isa::Auto, Isa::Scalar, Isa::Avx2, Isa::Avx512] {
+        assert_eq!(isa.name().parse::<Isa>().unwrap(), isa);
+    }
+    assert!("sse9".parse::<Isa>().is_err());
+    assert!(Isa::Auto.resolve().available());
+    assert_ne!(Isa::Auto.resolve(), Isa::Auto);
+}

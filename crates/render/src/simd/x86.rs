@@ -1,0 +1,658 @@
+//! The x86-64 backends: AVX2 (eight lanes) and AVX-512 (sixteen lanes).
+//!
+//! # Safety
+//! Every intrinsic here needs its instruction set. The tokens [`Avx2`] and [`Avx512`] are only made by their
+//! `detect`, after `is_x86_feature_detected!` confirmed the instructions; every vector value is made by a
+//! token's method (there is no other constructor), so an operation on a value runs on a CPU that has the
+//! instructions. Memory is touched only by loads of slices checked to be long enough and by gathers whose
+//! indices are clamped into their slice first.
+
+use super::{Simd, WithSimd, MAX_LANES};
+use std::arch::x86_64::*;
+use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Not, Sub};
+
+/// Proof that the CPU has AVX2, BMI1, BMI2 and POPCNT (the eight-lane backend).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2(());
+
+/// Proof that the CPU has AVX-512F, BW, DQ and VL and the AVX2 backend's instructions (the sixteen-lane
+/// backend).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx512(());
+
+impl Avx2 {
+    /// The token, when this CPU has AVX2, BMI1, BMI2 and POPCNT.
+    pub fn detect() -> Option<Self> {
+        (is_x86_feature_detected!("avx2")
+            && is_x86_feature_detected!("bmi1")
+            && is_x86_feature_detected!("bmi2")
+            && is_x86_feature_detected!("popcnt"))
+        .then_some(Self(()))
+    }
+}
+
+impl Avx512 {
+    /// The token, when this CPU has AVX-512F, BW, DQ and VL (and so AVX2).
+    pub fn detect() -> Option<Self> {
+        (is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512vl")
+            && Avx2::detect().is_some())
+        .then_some(Self(()))
+    }
+}
+
+#[target_feature(enable = "avx2,bmi1,bmi2,popcnt")]
+fn with_avx2<W: WithSimd>(s: Avx2, w: W) -> W::Output {
+    w.with(s)
+}
+
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,avx2,bmi1,bmi2,popcnt")]
+fn with_avx512<W: WithSimd>(s: Avx512, w: W) -> W::Output {
+    w.with(s)
+}
+
+/// Runs `w` compiled for AVX2.
+#[inline]
+pub(crate) fn run_avx2<W: WithSimd>(s: Avx2, w: W) -> W::Output {
+    // SAFETY: the token exists only when the CPU has AVX2, BMI1, BMI2 and POPCNT.
+    unsafe { with_avx2(s, w) }
+}
+
+/// Runs `w` compiled for AVX-512.
+#[inline]
+pub(crate) fn run_avx512<W: WithSimd>(s: Avx512, w: W) -> W::Output {
+    // SAFETY: the token exists only when the CPU has the AVX-512 subsets named in `with_avx512` and AVX2.
+    unsafe { with_avx512(s, w) }
+}
+
+/// Implements the `std::ops` operators of a vector type by one intrinsic each.
+macro_rules! ops {
+    ($ty:ident, $($tr:ident $m:ident $intr:ident),*) => {$(
+        impl $tr for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $m(self, b: $ty) -> $ty {
+                // SAFETY: a value of this type exists only on a CPU with its instruction set (module docs).
+                $ty(unsafe { $intr(self.0, b.0) })
+            }
+        }
+    )*};
+}
+
+// ---- AVX-512 ----------------------------------------------------------------------------------------------
+
+/// Sixteen `f32` lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct F16(__m512);
+/// Sixteen `i32` lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct I16(__m512i);
+/// A mask of sixteen lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct M16(__mmask16);
+
+ops!(F16, Add add _mm512_add_ps, Sub sub _mm512_sub_ps, Mul mul _mm512_mul_ps, Div div _mm512_div_ps);
+ops!(I16, Add add _mm512_add_epi32, Sub sub _mm512_sub_epi32, BitAnd bitand _mm512_and_si512,
+    BitOr bitor _mm512_or_si512, BitXor bitxor _mm512_xor_si512);
+
+impl BitAnd for M16 {
+    type Output = M16;
+    #[inline(always)]
+    fn bitand(self, b: M16) -> M16 {
+        M16(self.0 & b.0)
+    }
+}
+impl BitOr for M16 {
+    type Output = M16;
+    #[inline(always)]
+    fn bitor(self, b: M16) -> M16 {
+        M16(self.0 | b.0)
+    }
+}
+impl Not for M16 {
+    type Output = M16;
+    #[inline(always)]
+    fn not(self) -> M16 {
+        M16(!self.0)
+    }
+}
+
+impl Simd for Avx512 {
+    const LANES: usize = 16;
+    type F = F16;
+    type I = I16;
+    type M = M16;
+
+    #[inline(always)]
+    fn f_splat(self, x: f32) -> F16 {
+        // SAFETY: AVX-512F (the token), no memory access.
+        F16(unsafe { _mm512_set1_ps(x) })
+    }
+    #[inline(always)]
+    fn f_load(self, v: &[f32]) -> F16 {
+        assert!(v.len() >= 16);
+        // SAFETY: AVX-512F; `v` holds at least 16 floats, and `loadu` needs no alignment.
+        F16(unsafe { _mm512_loadu_ps(v.as_ptr()) })
+    }
+    #[inline(always)]
+    fn f_lanes(self, a: F16) -> [f32; MAX_LANES] {
+        let mut out = [0f32; MAX_LANES];
+        // SAFETY: AVX-512F; `out` is 16 writable floats.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), a.0) };
+        out
+    }
+    #[inline(always)]
+    fn f_min(self, a: F16, b: F16) -> F16 {
+        // `vminps` returns its second operand unless the first is smaller: `a < b ? a : b`.
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_min_ps(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_max(self, a: F16, b: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_max_ps(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_sqrt(self, a: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_sqrt_ps(a.0) })
+    }
+    #[inline(always)]
+    fn f_abs(self, a: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_abs_ps(a.0) })
+    }
+    #[inline(always)]
+    fn f_lt(self, a: F16, b: F16) -> M16 {
+        // SAFETY: AVX-512F, no memory access.
+        M16(unsafe { _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_gt(self, a: F16, b: F16) -> M16 {
+        // SAFETY: AVX-512F, no memory access.
+        M16(unsafe { _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_select(self, m: M16, a: F16, b: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access; the blend takes its second operand where the mask is set.
+        F16(unsafe { _mm512_mask_blend_ps(m.0, b.0, a.0) })
+    }
+    #[inline(always)]
+    fn f_to_i(self, a: F16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_cvttps_epi32(a.0) })
+    }
+
+    #[inline(always)]
+    fn i_splat(self, x: i32) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_set1_epi32(x) })
+    }
+    #[inline(always)]
+    fn i_load(self, v: &[i32]) -> I16 {
+        assert!(v.len() >= 16);
+        // SAFETY: AVX-512F; `v` holds at least 16 integers, and `loadu` needs no alignment.
+        I16(unsafe { _mm512_loadu_si512(v.as_ptr().cast()) })
+    }
+    #[inline(always)]
+    fn i_lanes(self, a: I16) -> [i32; MAX_LANES] {
+        let mut out = [0i32; MAX_LANES];
+        // SAFETY: AVX-512F; `out` is 16 writable integers.
+        unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), a.0) };
+        out
+    }
+    #[inline(always)]
+    fn i_to_f(self, a: I16) -> F16 {
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_cvtepi32_ps(a.0) })
+    }
+    #[inline(always)]
+    fn i_shl<const S: u32>(self, a: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_sllv_epi32(a.0, _mm512_set1_epi32(S as i32)) })
+    }
+    #[inline(always)]
+    fn i_shr<const S: u32>(self, a: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_srlv_epi32(a.0, _mm512_set1_epi32(S as i32)) })
+    }
+    #[inline(always)]
+    fn i_shrv(self, a: I16, b: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_srlv_epi32(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn i_eq(self, a: I16, b: I16) -> M16 {
+        // SAFETY: AVX-512F, no memory access.
+        M16(unsafe { _mm512_cmpeq_epi32_mask(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn i_lt_u(self, a: I16, b: I16) -> M16 {
+        // SAFETY: AVX-512F, no memory access.
+        M16(unsafe { _mm512_cmplt_epu32_mask(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn i_select(self, m: M16, a: I16, b: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_mask_blend_epi32(m.0, b.0, a.0) })
+    }
+
+    #[inline(always)]
+    fn m_bits(self, m: M16) -> u32 {
+        m.0 as u32
+    }
+    #[inline(always)]
+    fn m_first(self, n: usize) -> M16 {
+        debug_assert!(n <= 16);
+        M16(((1u32 << n) - 1) as u16)
+    }
+    #[inline(always)]
+    fn m_from_bits(self, bits: u32) -> M16 {
+        M16(bits as u16)
+    }
+
+    #[inline(always)]
+    fn f_store(self, a: F16, out: &mut [f32]) {
+        assert!(out.len() >= 16);
+        // SAFETY: AVX-512F; `out` has room for 16 floats, and `storeu` needs no alignment.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), a.0) }
+    }
+    #[inline(always)]
+    fn i_store(self, a: I16, out: &mut [i32]) {
+        assert!(out.len() >= 16);
+        // SAFETY: AVX-512F; `out` has room for 16 integers, and `storeu` needs no alignment.
+        unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), a.0) }
+    }
+    #[inline(always)]
+    fn f_store_n(self, a: F16, out: &mut [f32], n: usize) {
+        assert!(n <= 16 && out.len() >= n);
+        // SAFETY: AVX-512F; the mask enables the first `n` lanes only, and `out` has room for `n` floats
+        // (masked-off lanes are not written and cannot fault).
+        unsafe { _mm512_mask_storeu_ps(out.as_mut_ptr(), ((1u32 << n) - 1) as u16, a.0) }
+    }
+    #[inline(always)]
+    fn f_compress(self, m: M16, a: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access.
+        F16(unsafe { _mm512_maskz_compress_ps(m.0, a.0) })
+    }
+    #[inline(always)]
+    fn i_compress(self, m: M16, a: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_maskz_compress_epi32(m.0, a.0) })
+    }
+    #[inline(always)]
+    fn load_u16(self, t: &[u16], at: usize) -> I16 {
+        assert!(at.checked_add(16).is_some_and(|e| e <= t.len()));
+        // SAFETY: AVX-512F; `t[at..at + 16]` is in bounds (checked above), `loadu` needs no alignment.
+        I16(unsafe { _mm512_cvtepu16_epi32(_mm256_loadu_si256(t.as_ptr().add(at).cast())) })
+    }
+    #[inline(always)]
+    fn table16(self, t: &[i32; 16], i: I16) -> I16 {
+        // SAFETY: AVX-512F; `t` is 16 readable integers; the permute uses the low four bits of each index.
+        I16(unsafe { _mm512_permutexvar_epi32(i.0, _mm512_loadu_si512(t.as_ptr().cast())) })
+    }
+    #[inline(always)]
+    fn gather_f32x2(self, t: &[f32], i: I16) -> (F16, F16) {
+        assert!(t.len() >= 2 && t.len() <= i32::MAX as usize);
+        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte element read at
+        // `t + 4·i` covers `t[i]` and `t[i + 1]`, both in bounds.
+        unsafe {
+            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 2));
+            let p = t.as_ptr().cast::<i64>();
+            let a = _mm512_castsi512_ps(_mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(i), p));
+            let b = _mm512_castsi512_ps(_mm512_i32gather_epi64::<4>(
+                _mm512_extracti64x4_epi64::<1>(i),
+                p,
+            ));
+            // Lanes 0–7 are pairs in `a`, lanes 8–15 in `b`: first elements are the even floats.
+            let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+            (
+                F16(_mm512_permutex2var_ps(a, even, b)),
+                F16(_mm512_permutex2var_ps(a, odd, b)),
+            )
+        }
+    }
+    #[inline(always)]
+    fn gather_f32(self, t: &[f32], i: I16, m: M16) -> F16 {
+        assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
+        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 1`, which is below 2^31, so every
+        // active lane reads `t[0..len]`; masked-off lanes read nothing.
+        F16(unsafe {
+            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1));
+            _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m.0, i, t.as_ptr())
+        })
+    }
+    #[inline(always)]
+    fn gather_u32(self, t: &[u32], i: I16, m: M16) -> I16 {
+        assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
+        // SAFETY: as `gather_f32`: clamped indices, every active lane reads inside `t`.
+        I16(unsafe {
+            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1));
+            _mm512_mask_i32gather_epi32::<4>(_mm512_setzero_si512(), m.0, i, t.as_ptr().cast())
+        })
+    }
+    #[inline(always)]
+    fn gather_u16x2(self, t: &[u16], o: usize, i: I16, m: M16) -> I16 {
+        let (lo, hi) = pair_bounds(t.len(), o);
+        // SAFETY: AVX-512F. `o ≤ len − 2` (checked by `pair_bounds`), so `t.as_ptr() + o` is in bounds;
+        // indices are clamped to [lo, hi], so every active lane reads the four bytes at `o + i` and
+        // `o + i + 1`, both in `0..len` (byte offsets `2·i` stay within ±4 GiB of the base).
+        I16(unsafe {
+            let i = _mm512_max_epi32(i.0, _mm512_set1_epi32(lo));
+            let i = _mm512_min_epi32(i, _mm512_set1_epi32(hi));
+            let base = t.as_ptr().add(o);
+            _mm512_mask_i32gather_epi32::<2>(_mm512_setzero_si512(), m.0, i, base.cast())
+        })
+    }
+}
+
+/// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i` and `o + i + 1` lie in a slice of
+/// `len`, as `i32` (clamped to what `i32` holds).
+///
+/// # Panics
+/// When `len < 2` or `o > len − 2`.
+#[inline(always)]
+fn pair_bounds(len: usize, o: usize) -> (i32, i32) {
+    assert!(len >= 2 && o <= len - 2);
+    let lo = (-(o as i64)).max(i32::MIN as i64) as i32;
+    let hi = ((len - 2 - o) as i64).min(i32::MAX as i64) as i32;
+    (lo, hi)
+}
+
+/// The permutation that moves the lanes set in `bits` (eight lanes) to the front, in order.
+#[inline(always)]
+fn compress_indices(_: Avx2, bits: u32) -> __m256i {
+    // Each set bit becomes a byte of ones; `pext` then packs the byte indices of the set lanes.
+    // SAFETY: BMI2 and AVX2 (callers hold the AVX2 token, made only when both are there), no memory access.
+    unsafe {
+        let spread = _pdep_u64(bits as u64, 0x0101_0101_0101_0101) * 0xff;
+        let packed = _pext_u64(0x0706_0504_0302_0100, spread);
+        _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(packed as i64))
+    }
+}
+
+// ---- AVX2 -------------------------------------------------------------------------------------------------
+
+/// Eight `f32` lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct F8(__m256);
+/// Eight `i32` lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct I8(__m256i);
+/// A mask of eight lanes: all bits of a lane set or clear.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct M8(__m256i);
+
+ops!(F8, Add add _mm256_add_ps, Sub sub _mm256_sub_ps, Mul mul _mm256_mul_ps, Div div _mm256_div_ps);
+ops!(I8, Add add _mm256_add_epi32, Sub sub _mm256_sub_epi32, BitAnd bitand _mm256_and_si256,
+    BitOr bitor _mm256_or_si256, BitXor bitxor _mm256_xor_si256);
+ops!(M8, BitAnd bitand _mm256_and_si256, BitOr bitor _mm256_or_si256);
+
+impl Not for M8 {
+    type Output = M8;
+    #[inline(always)]
+    fn not(self) -> M8 {
+        // SAFETY: a mask exists only on a CPU with AVX2 (module docs); no memory access.
+        M8(unsafe { _mm256_xor_si256(self.0, _mm256_set1_epi32(-1)) })
+    }
+}
+
+impl Simd for Avx2 {
+    const LANES: usize = 8;
+    type F = F8;
+    type I = I8;
+    type M = M8;
+
+    #[inline(always)]
+    fn f_splat(self, x: f32) -> F8 {
+        // SAFETY: AVX (the token), no memory access.
+        F8(unsafe { _mm256_set1_ps(x) })
+    }
+    #[inline(always)]
+    fn f_load(self, v: &[f32]) -> F8 {
+        assert!(v.len() >= 8);
+        // SAFETY: AVX; `v` holds at least 8 floats, and `loadu` needs no alignment.
+        F8(unsafe { _mm256_loadu_ps(v.as_ptr()) })
+    }
+    #[inline(always)]
+    fn f_lanes(self, a: F8) -> [f32; MAX_LANES] {
+        let mut out = [0f32; MAX_LANES];
+        // SAFETY: AVX; `out` has room for 8 floats.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), a.0) };
+        out
+    }
+    #[inline(always)]
+    fn f_min(self, a: F8, b: F8) -> F8 {
+        // SAFETY: AVX, no memory access (`a < b ? a : b`, as `vminps`).
+        F8(unsafe { _mm256_min_ps(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_max(self, a: F8, b: F8) -> F8 {
+        // SAFETY: AVX, no memory access.
+        F8(unsafe { _mm256_max_ps(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn f_sqrt(self, a: F8) -> F8 {
+        // SAFETY: AVX, no memory access.
+        F8(unsafe { _mm256_sqrt_ps(a.0) })
+    }
+    #[inline(always)]
+    fn f_abs(self, a: F8) -> F8 {
+        // Clearing the sign bit.
+        // SAFETY: AVX, no memory access.
+        F8(unsafe { _mm256_and_ps(a.0, _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX))) })
+    }
+    #[inline(always)]
+    fn f_lt(self, a: F8, b: F8) -> M8 {
+        // SAFETY: AVX, no memory access.
+        M8(unsafe { _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(a.0, b.0)) })
+    }
+    #[inline(always)]
+    fn f_gt(self, a: F8, b: F8) -> M8 {
+        // SAFETY: AVX, no memory access.
+        M8(unsafe { _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(a.0, b.0)) })
+    }
+    #[inline(always)]
+    fn f_select(self, m: M8, a: F8, b: F8) -> F8 {
+        // SAFETY: AVX, no memory access; `blendv` takes its second operand where the mask's sign bit is set.
+        F8(unsafe { _mm256_blendv_ps(b.0, a.0, _mm256_castsi256_ps(m.0)) })
+    }
+    #[inline(always)]
+    fn f_to_i(self, a: F8) -> I8 {
+        // SAFETY: AVX, no memory access.
+        I8(unsafe { _mm256_cvttps_epi32(a.0) })
+    }
+
+    #[inline(always)]
+    fn i_splat(self, x: i32) -> I8 {
+        // SAFETY: AVX, no memory access.
+        I8(unsafe { _mm256_set1_epi32(x) })
+    }
+    #[inline(always)]
+    fn i_load(self, v: &[i32]) -> I8 {
+        assert!(v.len() >= 8);
+        // SAFETY: AVX; `v` holds at least 8 integers, and `loadu` needs no alignment.
+        I8(unsafe { _mm256_loadu_si256(v.as_ptr().cast()) })
+    }
+    #[inline(always)]
+    fn i_lanes(self, a: I8) -> [i32; MAX_LANES] {
+        let mut out = [0i32; MAX_LANES];
+        // SAFETY: AVX; `out` has room for 8 integers.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), a.0) };
+        out
+    }
+    #[inline(always)]
+    fn i_to_f(self, a: I8) -> F8 {
+        // SAFETY: AVX, no memory access.
+        F8(unsafe { _mm256_cvtepi32_ps(a.0) })
+    }
+    #[inline(always)]
+    fn i_shl<const S: u32>(self, a: I8) -> I8 {
+        // SAFETY: AVX2, no memory access.
+        I8(unsafe { _mm256_sllv_epi32(a.0, _mm256_set1_epi32(S as i32)) })
+    }
+    #[inline(always)]
+    fn i_shr<const S: u32>(self, a: I8) -> I8 {
+        // SAFETY: AVX2, no memory access.
+        I8(unsafe { _mm256_srlv_epi32(a.0, _mm256_set1_epi32(S as i32)) })
+    }
+    #[inline(always)]
+    fn i_shrv(self, a: I8, b: I8) -> I8 {
+        // SAFETY: AVX2, no memory access.
+        I8(unsafe { _mm256_srlv_epi32(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn i_eq(self, a: I8, b: I8) -> M8 {
+        // SAFETY: AVX2, no memory access.
+        M8(unsafe { _mm256_cmpeq_epi32(a.0, b.0) })
+    }
+    #[inline(always)]
+    fn i_lt_u(self, a: I8, b: I8) -> M8 {
+        // Unsigned order is signed order with the sign bits flipped.
+        // SAFETY: AVX2, no memory access.
+        M8(unsafe {
+            let flip = _mm256_set1_epi32(i32::MIN);
+            _mm256_cmpgt_epi32(_mm256_xor_si256(b.0, flip), _mm256_xor_si256(a.0, flip))
+        })
+    }
+    #[inline(always)]
+    fn i_select(self, m: M8, a: I8, b: I8) -> I8 {
+        // SAFETY: AVX2, no memory access; lanes of a mask are all ones or all zeros.
+        I8(unsafe { _mm256_blendv_epi8(b.0, a.0, m.0) })
+    }
+
+    #[inline(always)]
+    fn m_bits(self, m: M8) -> u32 {
+        // SAFETY: AVX, no memory access.
+        unsafe { _mm256_movemask_ps(_mm256_castsi256_ps(m.0)) as u32 }
+    }
+    #[inline(always)]
+    fn m_first(self, n: usize) -> M8 {
+        debug_assert!(n <= 8);
+        // SAFETY: AVX2, no memory access.
+        M8(unsafe {
+            _mm256_cmpgt_epi32(
+                _mm256_set1_epi32(n as i32),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            )
+        })
+    }
+
+    #[inline(always)]
+    fn f_store(self, a: F8, out: &mut [f32]) {
+        assert!(out.len() >= 8);
+        // SAFETY: AVX; `out` has room for 8 floats, and `storeu` needs no alignment.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), a.0) }
+    }
+    #[inline(always)]
+    fn i_store(self, a: I8, out: &mut [i32]) {
+        assert!(out.len() >= 8);
+        // SAFETY: AVX; `out` has room for 8 integers, and `storeu` needs no alignment.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), a.0) }
+    }
+    #[inline(always)]
+    fn f_store_n(self, a: F8, out: &mut [f32], n: usize) {
+        assert!(n <= 8 && out.len() >= n);
+        // SAFETY: AVX; the mask enables the first `n` lanes only, and `out` has room for `n` floats
+        // (`maskstore` neither writes nor faults on masked-off lanes).
+        unsafe { _mm256_maskstore_ps(out.as_mut_ptr(), self.m_first(n).0, a.0) }
+    }
+    #[inline(always)]
+    fn f_compress(self, m: M8, a: F8) -> F8 {
+        // SAFETY: AVX2 and BMI2 (the token), no memory access.
+        F8(unsafe { _mm256_permutevar8x32_ps(a.0, compress_indices(self, self.m_bits(m))) })
+    }
+    #[inline(always)]
+    fn i_compress(self, m: M8, a: I8) -> I8 {
+        // SAFETY: AVX2 and BMI2, no memory access.
+        I8(unsafe { _mm256_permutevar8x32_epi32(a.0, compress_indices(self, self.m_bits(m))) })
+    }
+    #[inline(always)]
+    fn load_u16(self, t: &[u16], at: usize) -> I8 {
+        assert!(at.checked_add(8).is_some_and(|e| e <= t.len()));
+        // SAFETY: AVX2; `t[at..at + 8]` is in bounds (checked above), `loadu` needs no alignment.
+        I8(unsafe { _mm256_cvtepu16_epi32(_mm_loadu_si128(t.as_ptr().add(at).cast())) })
+    }
+    #[inline(always)]
+    fn table16(self, t: &[i32; 16], i: I8) -> I8 {
+        // Two eight-entry permutes (each uses the index's low three bits), chosen by bit 3.
+        // SAFETY: AVX2; `t` is 16 readable integers.
+        I8(unsafe {
+            let lo = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(t.as_ptr().cast()), i.0);
+            let hi = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(t.as_ptr().add(8).cast()), i.0);
+            let eight = _mm256_set1_epi32(8);
+            let upper = _mm256_cmpeq_epi32(_mm256_and_si256(i.0, eight), eight);
+            _mm256_blendv_epi8(lo, hi, upper)
+        })
+    }
+    #[inline(always)]
+    fn gather_f32x2(self, t: &[f32], i: I8) -> (F8, F8) {
+        assert!(t.len() >= 2 && t.len() <= i32::MAX as usize);
+        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte element read at
+        // `t + 4·i` covers `t[i]` and `t[i + 1]`, both in bounds.
+        unsafe {
+            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 2));
+            let p = t.as_ptr().cast::<i64>();
+            let a = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(p, _mm256_castsi256_si128(i)));
+            let b = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(
+                p,
+                _mm256_extracti128_si256::<1>(i),
+            ));
+            // Per 128-bit half, the even (first) and odd (second) floats of the pairs, then the 64-bit
+            // quarters put back in lane order (0, 2, 1, 3).
+            let lo = _mm256_shuffle_ps::<0x88>(a, b);
+            let hi = _mm256_shuffle_ps::<0xDD>(a, b);
+            let fix =
+                |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(v)));
+            (F8(fix(lo)), F8(fix(hi)))
+        }
+    }
+    #[inline(always)]
+    fn m_from_bits(self, bits: u32) -> M8 {
+        // Lane i tests bit i.
+        // SAFETY: AVX2, no memory access.
+        M8(unsafe {
+            let b = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(bits as i32), b), b)
+        })
+    }
+    #[inline(always)]
+    fn gather_f32(self, t: &[f32], i: I8, m: M8) -> F8 {
+        assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
+        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 1` < 2^31, so every active lane reads
+        // inside `t`; masked-off lanes read nothing.
+        F8(unsafe {
+            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1));
+            _mm256_mask_i32gather_ps::<4>(
+                _mm256_setzero_ps(),
+                t.as_ptr(),
+                i,
+                _mm256_castsi256_ps(m.0),
+            )
+        })
+    }
+    #[inline(always)]
+    fn gather_u32(self, t: &[u32], i: I8, m: M8) -> I8 {
+        assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
+        // SAFETY: as `gather_f32`.
+        I8(unsafe {
+            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1));
+            _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), t.as_ptr().cast(), i, m.0)
+        })
+    }
+    #[inline(always)]
+    fn gather_u16x2(self, t: &[u16], o: usize, i: I8, m: M8) -> I8 {
+        let (lo, hi) = pair_bounds(t.len(), o);
+        // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 2`, indices clamped to [lo, hi], so every active
+        // lane reads two `u16` inside `t`.
+        I8(unsafe {
+            let i = _mm256_max_epi32(i.0, _mm256_set1_epi32(lo));
+            let i = _mm256_min_epi32(i, _mm256_set1_epi32(hi));
+            let base = t.as_ptr().add(o);
+            _mm256_mask_i32gather_epi32::<2>(_mm256_setzero_si256(), base.cast(), i, m.0)
+        })
+    }
+}
