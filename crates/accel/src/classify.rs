@@ -84,9 +84,13 @@ impl OpacityTable {
 
 /// Post-classification interpolates values (so min–max tests apply); pre-classification interpolates classified
 /// colours at the grid points (so the QBH test applies too, and is exact per bin).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
 pub enum ClassifyMode {
     /// Interpolate, then classify.
+    #[default]
     Post,
     /// Classify the grid points, then interpolate.
     Pre,

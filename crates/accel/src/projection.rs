@@ -1,8 +1,9 @@
-//! Template-based software projection of the visible octree nodes into a z-buffer (paper §5.3).
+//! Software projection of the visible octree nodes into a z-buffer (paper §5.3).
 //!
-//! Under an orthographic view every node of one level has the same footprint up to translation, so the
-//! footprint of one node per level — a *template* — is computed once per view and splatted at each visible
-//! node's projected origin. The footprint is the node's bounding box in screen space, dilated by
+//! [`project`] asks a [`Footprint`] — the camera's view of a box — where each visible node lands. Under an
+//! orthographic view every node of one level has the same footprint up to translation, so [`Templates`] computes
+//! the footprint of one node per level — a *template* — once per view and translates it to each node: the
+//! paper's template projection. A footprint is the node's bounding box in screen space, dilated by
 //! [`EPS_PIXELS`], with the depth of its nearest corner: conservative, since a ray that hits a node passes
 //! through its box and enters it no earlier than the nearest corner's depth.
 
@@ -150,6 +151,43 @@ impl ZBuffer {
     }
 }
 
+/// Where a box lands on screen, as the camera sees it.
+///
+/// # Invariants
+/// For the box of edge `NODE_EDGES[level]` voxels with lowest corner `lo`, the rectangle holds every pixel whose
+/// ray may pass through the box, and the depth is at most the ray parameter at which any of them enters it.
+pub trait Footprint: Sync {
+    /// The pixels (clipped to the image) and nearest depth of the box at level `level` with lowest corner `lo`.
+    fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32);
+}
+
+/// Edges of the boxes [`Footprint::place`] is asked about, voxels: octree levels 0, 1, 2 and the brick.
+pub const NODE_EDGES: [f64; 4] = [16.0, 8.0, 4.0, BRICK as f64];
+
+/// The orthographic footprints: one template per box size, translated.
+#[derive(Clone, Copy, Debug)]
+pub struct Templates {
+    proj: Projection,
+    t: [Template; 4],
+}
+
+impl Templates {
+    /// The templates of the parallel projection `proj`.
+    pub fn new(proj: Projection) -> Self {
+        Self {
+            proj,
+            t: NODE_EDGES.map(|e| proj.template(e)),
+        }
+    }
+}
+
+impl Footprint for Templates {
+    #[inline]
+    fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
+        self.t[level].place(self.proj.apply(lo), width, height)
+    }
+}
+
 /// Counts of what a projection splatted.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ProjectionStats {
@@ -163,10 +201,9 @@ pub fn project(
     class: &Classification,
     brick_counts: [usize; 3],
     bricks: impl Iterator<Item = usize>,
-    proj: &Projection,
+    fp: &impl Footprint,
     zbuf: &mut ZBuffer,
 ) -> ProjectionStats {
-    let templates = [proj.template(16.0), proj.template(8.0), proj.template(4.0)];
     let mut stats = ProjectionStats::default();
     let (w, h) = (zbuf.width, zbuf.height);
     for b in bricks {
@@ -181,17 +218,17 @@ pub fn project(
         let base = bc.map(|c| (c * BRICK) as f64);
         let at = |level: usize, n: usize| {
             let o = node_origin(level, n);
-            proj.apply([
+            [
                 base[0] + o[0] as f64,
                 base[1] + o[1] as f64,
                 base[2] + o[2] as f64,
-            ])
+            ]
         };
         for i0 in 0..8 {
             match class.level0(b, i0) {
                 NodeState::Transparent => {}
                 NodeState::Opaque => {
-                    let (r, d) = templates[0].place(at(0, i0), w, h);
+                    let (r, d) = fp.place(0, at(0, i0), w, h);
                     zbuf.splat(r, d);
                     stats.splats[0] += 1;
                 }
@@ -199,13 +236,13 @@ pub fn project(
                     for i1 in i0 * 8..i0 * 8 + 8 {
                         let byte = class.level1_byte(b, i1);
                         if byte == 0xff {
-                            let (r, d) = templates[1].place(at(1, i1), w, h);
+                            let (r, d) = fp.place(1, at(1, i1), w, h);
                             zbuf.splat(r, d);
                             stats.splats[1] += 1;
                         } else if byte != 0 {
                             for k in 0..8 {
                                 if byte >> k & 1 == 1 {
-                                    let (r, d) = templates[2].place(at(2, i1 * 8 + k), w, h);
+                                    let (r, d) = fp.place(2, at(2, i1 * 8 + k), w, h);
                                     zbuf.splat(r, d);
                                     stats.splats[2] += 1;
                                 }
@@ -226,7 +263,7 @@ pub fn project_parallel(
     class: &Classification,
     brick_counts: [usize; 3],
     bricks: &[usize],
-    proj: &Projection,
+    fp: &impl Footprint,
     width: usize,
     height: usize,
 ) -> (ZBuffer, ProjectionStats) {
@@ -234,7 +271,7 @@ pub fn project_parallel(
     let threads = rayon::current_num_threads().max(1);
     if threads == 1 {
         let mut z = ZBuffer::new(width, height);
-        let stats = project(class, brick_counts, bricks.iter().copied(), proj, &mut z);
+        let stats = project(class, brick_counts, bricks.iter().copied(), fp, &mut z);
         return (z, stats);
     }
     let chunk = bricks.len().div_ceil(threads).max(1);
@@ -254,7 +291,7 @@ pub fn project_parallel(
         .par_chunks(chunk)
         .map(|c| {
             let mut z = ZBuffer::new(width, height);
-            let stats = project(class, brick_counts, c.iter().copied(), proj, &mut z);
+            let stats = project(class, brick_counts, c.iter().copied(), fp, &mut z);
             (z, stats)
         })
         .reduce_with(merge)
@@ -304,7 +341,8 @@ mod tests {
         };
         let (w, h) = (230, 190);
         let mut serial = ZBuffer::new(w, h);
-        let st = project(&c, counts, bricks.iter().copied(), &p, &mut serial);
+        let fp = Templates::new(p);
+        let st = project(&c, counts, bricks.iter().copied(), &fp, &mut serial);
         assert!(st.splats.iter().sum::<u64>() > 100, "{st:?}");
         assert!(serial.depth.iter().any(|d| d.is_finite()));
         for threads in [1, 2, 3, 8] {
@@ -312,7 +350,7 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let (par, sp) = pool.install(|| project_parallel(&c, counts, &bricks, &p, w, h));
+            let (par, sp) = pool.install(|| project_parallel(&c, counts, &bricks, &fp, w, h));
             assert_eq!(sp.splats, st.splats, "{threads} threads");
             assert!(
                 par.depth

@@ -1,12 +1,13 @@
-//! `brickcast bench`: the paper's experiments (Figures 8 and 10, threads, pre-processing) on any scan.
-//! Every comparison is measured alternately in the same run (machines here are noisy): for each frame, each
-//! variant renders once, in turn, and medians are taken per variant.
+//! `brickcast bench`: the render core's instruction sets against each other, and the paper's experiments
+//! (Figures 8 and 10, threads, pre-processing) on any scan. Every comparison is measured alternately in the
+//! same run (machines here are noisy): for each frame, each variant renders once, in turn, and medians are
+//! taken per variant.
 
 use crate::input::InputArgs;
-use crate::{skip_of, SkipArg, ViewArgs};
+use crate::ViewArgs;
 use anyhow::Result;
 use brickcast_render::{
-    Camera, Counters, GradientCache, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+    Camera, Counters, GradientCache, Isa, RenderRequest, Renderer, Skip, TransferFunction, Zoom,
 };
 use serde::Serialize;
 use std::time::Instant;
@@ -58,12 +59,33 @@ struct CacheRow {
     speedup_brick_vs_none: f64,
 }
 
+/// One instruction set's frames.
+#[derive(Serialize)]
+struct IsaResult {
+    median_s: f64,
+    min_s: f64,
+    max_s: f64,
+}
+
+/// The instruction sets, measured alternately on the same frames (`None`: this CPU lacks the set).
+#[derive(Serialize)]
+struct IsaOut {
+    scalar: Option<IsaResult>,
+    avx2: Option<IsaResult>,
+    avx512: Option<IsaResult>,
+    /// What `auto` runs on this CPU.
+    selected: Isa,
+    /// The selected set's median over the scalar path's.
+    speedup_selected_vs_scalar: f64,
+}
+
 #[derive(Serialize)]
 struct Out {
     input: String,
     tf: String,
-    size: [usize; 2],
+    size: [u32; 2],
     step: f32,
+    isa: IsaOut,
     volume: VolumeOut,
     accel: AccelOut,
     load_s: f64,
@@ -143,9 +165,12 @@ fn summarize(mut times: Vec<f64>, samples: u64) -> SkipResult {
 }
 
 pub(crate) fn run(a: BenchArgs) -> Result<()> {
-    a.view.check()?;
-    let tf = a.view.transfer_function()?;
-    let frames = a.frames.unwrap_or(if a.quick { 3 } else { 5 }).max(1);
+    let base = a.view.request()?;
+    let tf = base.tf.resolve()?;
+    if a.frames == Some(0) {
+        anyhow::bail!("--frames 0: at least one frame is needed");
+    }
+    let frames = a.frames.unwrap_or(if a.quick { 3 } else { 5 });
     let log = |s: String| {
         if !a.json {
             eprintln!("{s}");
@@ -172,8 +197,9 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let (vol, _) = a.input.load()?;
     let load_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let mut r = Renderer::new(&vol);
+    let r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
+    let mode = base.classification;
     // Classification time after a TF change: median over a few changes between two TFs.
     let other = TransferFunction::preset(if tf.name == "ct-soft-tissue" {
         "ct-bone"
@@ -183,51 +209,95 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let mut ct = Vec::new();
     let mut visible = 0;
     for _ in 0..3 {
-        r.prepare(&other, a.view.step, a.view.mode());
-        let rep = r.prepare(&tf, a.view.step, a.view.mode());
-        ct.push(rep.seconds);
-        visible = rep.visible_bricks;
+        r.prepare(&other, mode, base.step)?;
+        let rep = r.prepare(&tf, mode, base.step)?;
+        let c = rep.classified.unwrap_or_default();
+        ct.push(c.seconds);
+        visible = c.visible_bricks;
     }
     let classify_s = median(&mut ct);
-    let (w, h) = a.view.size;
-    let base = RenderOptions {
-        gradient: a.view.filter(),
-        shading: !a.view.no_shading,
-        ..Default::default()
+    let (w, h) = (base.width, base.height);
+    let cam = |i: usize| Camera::default().with_azimuth(i as f64 * 360.0 / frames as f64 + 10.0);
+    let frame_s = |req: &RenderRequest| -> Result<(f64, Counters)> {
+        let f = r.render(req)?;
+        Ok((f.counters.render_s + f.counters.prerender_s, f.counters))
     };
-    let cam = |i: usize| Camera::new(w, h).with_azimuth(i as f64 * 360.0 / frames as f64 + 10.0);
     log(format!("{}: {:?} voxels, load {load_s:.3} s, pre-processing {preprocess_s:.3} s, classification {:.1} ms", a.input.input, vol.dims(), classify_s * 1e3));
 
-    // Figure 10: skipping. The CIC cold frame is the first after a TF change; the warm frames follow.
-    r.prepare(&other, a.view.step, a.view.mode());
-    let rep = r.prepare(&tf, a.view.step, a.view.mode());
-    let cold = r.render(
-        &cam(0),
-        &RenderOptions {
-            skip: Skip::All,
-            ..base
-        },
+    // The instruction sets, alternately, everything else as asked (a warm frame of each view first).
+    let isas: Vec<Isa> = Isa::CONCRETE
+        .into_iter()
+        .filter(|i| i.available())
+        .collect();
+    let mut isa_times = vec![Vec::new(); isas.len()];
+    for i in 0..frames {
+        let req = base.clone().with_camera(cam(i));
+        r.render(&req)?;
+        for (k, &isa) in isas.iter().enumerate() {
+            isa_times[k].push(frame_s(&RenderRequest { isa, ..req.clone() })?.0);
+        }
+        log(format!(
+            "  frame {i}: {}",
+            isas.iter()
+                .zip(&isa_times)
+                .map(|(isa, t)| format!("{} {:.3} s", isa.name(), t[i]))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let isa_result = |isa: Isa| {
+        isas.iter().position(|&i| i == isa).map(|k| {
+            let s = summarize(isa_times[k].clone(), 0);
+            IsaResult {
+                median_s: s.median_s,
+                min_s: s.min_s,
+                max_s: s.max_s,
+            }
+        })
+    };
+    let selected = base.isa.resolve();
+    let (scalar, avx2, avx512) = (
+        isa_result(Isa::Scalar),
+        isa_result(Isa::Avx2),
+        isa_result(Isa::Avx512),
     );
-    let cold_s = cold.counters.render_s + cold.counters.prerender_s;
-    let modes = [
-        SkipArg::None,
-        SkipArg::Bricks,
-        SkipArg::Octree,
-        SkipArg::All,
-    ];
+    let sel_median = match selected {
+        Isa::Avx512 => avx512.as_ref(),
+        Isa::Avx2 => avx2.as_ref(),
+        _ => scalar.as_ref(),
+    }
+    .map(|r| r.median_s)
+    .unwrap_or(f64::NAN);
+    let isa_out = IsaOut {
+        speedup_selected_vs_scalar: scalar.as_ref().map(|s| s.median_s).unwrap_or(f64::NAN)
+            / sel_median,
+        scalar,
+        avx2,
+        avx512,
+        selected,
+    };
+    log(format!(
+        "instruction sets: {} selected, {:.2}x the scalar path",
+        selected.name(),
+        isa_out.speedup_selected_vs_scalar
+    ));
+
+    // Figure 10: skipping. The CIC cold frame is the first after a TF change; the warm frames follow.
+    r.prepare(&other, mode, base.step)?;
+    let rep = r.prepare(&tf, mode, base.step)?;
+    let cold = frame_s(&base.clone().with_camera(cam(0)))?;
+    let cold_s = cold.0;
+    let modes = [Skip::None, Skip::Bricks, Skip::Octree, Skip::All];
     let mut times = vec![Vec::new(); 4];
     let mut samples = [0u64; 4];
     for i in 0..frames {
-        for (m, &mode) in modes.iter().enumerate() {
-            let f = r.render(
-                &cam(i),
-                &RenderOptions {
-                    skip: skip_of(mode),
-                    ..base
-                },
-            );
-            times[m].push(f.counters.render_s + f.counters.prerender_s);
-            samples[m] = f.counters.samples_taken;
+        for (m, &skip) in modes.iter().enumerate() {
+            let (t, c) = frame_s(&RenderRequest {
+                skip,
+                ..base.clone().with_camera(cam(i))
+            })?;
+            times[m].push(t);
+            samples[m] = c.samples_taken;
         }
         log(format!(
             "  frame {i}: none {:.3} s, bricks {:.3} s, octree {:.3} s, all {:.3} s",
@@ -236,38 +306,36 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     }
     let mut it = times.into_iter().zip(samples).map(|(t, s)| summarize(t, s));
     let (none, bricks, octree, all) = (
-        it.next().unwrap(),
-        it.next().unwrap(),
-        it.next().unwrap(),
-        it.next().unwrap(),
+        it.next().expect("4 modes"),
+        it.next().expect("4 modes"),
+        it.next().expect("4 modes"),
+        it.next().expect("4 modes"),
     );
     let speedup_all_vs_none = none.median_s / all.median_s;
 
     // Counters of one warm frame with everything on: the view of frame 0 again, so the CIC holds what that
     // view marked (the paper's progressive fill during an examination).
-    let counters = r.render(&cam(0), &base).counters;
-    let same_view_s = counters.render_s + counters.prerender_s;
+    let (same_view_s, counters) = frame_s(&base.clone().with_camera(cam(0)))?;
 
     // Threads: one against all cores, alternately.
     let count = rayon::current_num_threads();
     let (mut one, mut many) = (Vec::new(), Vec::new());
     for i in 0..frames {
-        let f = r.render(
-            &cam(i),
-            &RenderOptions {
+        let req = base.clone().with_camera(cam(i));
+        one.push(
+            frame_s(&RenderRequest {
                 threads: Some(1),
-                ..base
-            },
+                ..req.clone()
+            })?
+            .0,
         );
-        one.push(f.counters.render_s + f.counters.prerender_s);
-        let f = r.render(
-            &cam(i),
-            &RenderOptions {
+        many.push(
+            frame_s(&RenderRequest {
                 threads: Some(count),
-                ..base
-            },
+                ..req
+            })?
+            .0,
         );
-        many.push(f.counters.render_s + f.counters.prerender_s);
     }
     let (one_s, all_s) = (median(&mut one), median(&mut many));
     log(format!(
@@ -289,12 +357,16 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let cache_frames = if a.quick { 1 } else { 3 };
     let mut rows = Vec::new();
     for &step in steps {
-        r.prepare(&tf, step, a.view.mode());
         for &zoom in zooms {
             let mut t3 = [Vec::new(), Vec::new(), Vec::new()];
             for i in 0..cache_frames {
-                let c = cam(i).with_zoom(Zoom::Factor(zoom));
-                for (k, gc) in [
+                let req = RenderRequest {
+                    step,
+                    ..base
+                        .clone()
+                        .with_camera(cam(i).with_zoom(Zoom::Factor(zoom)))
+                };
+                for (k, gradient_cache) in [
                     GradientCache::None,
                     GradientCache::Cell,
                     GradientCache::Brick,
@@ -302,14 +374,13 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
                 .into_iter()
                 .enumerate()
                 {
-                    let f = r.render(
-                        &c,
-                        &RenderOptions {
-                            gradient_cache: gc,
-                            ..base
-                        },
+                    t3[k].push(
+                        frame_s(&RenderRequest {
+                            gradient_cache,
+                            ..req.clone()
+                        })?
+                        .0,
                     );
-                    t3[k].push(f.counters.render_s + f.counters.prerender_s);
                 }
             }
             let [n, c, b] = t3.map(|mut v| median(&mut v));
@@ -324,13 +395,14 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             });
         }
     }
-    r.prepare(&tf, a.view.step, a.view.mode());
+    r.prepare(&tf, mode, base.step)?;
     let bytes = r.accel_bytes();
     let out = Out {
         input: a.input.input.clone(),
         tf: tf.name.clone(),
         size: [w, h],
-        step: a.view.step,
+        step: base.step,
+        isa: isa_out,
         volume: VolumeOut {
             dims: vol.dims(),
             bytes: vol.storage_bytes(),
@@ -362,7 +434,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
                 max_s: all.max_s,
                 samples_taken: all.samples_taken,
                 cold_s,
-                cold_cic_reset_bricks: rep.cic_reset,
+                cold_cic_reset_bricks: rep.classified.and_then(|c| c.cic_reset).unwrap_or(0),
                 same_view_s,
             },
         },
@@ -387,6 +459,26 @@ fn print_tables(o: &Out) {
     println!(
         "## {} — {}x{} px, step {}, TF {}",
         o.input, o.size[0], o.size[1], o.step, o.tf
+    );
+    println!();
+    println!(
+        "Instruction sets (median frame seconds, min–max; `auto` selects {}):",
+        o.isa.selected.name()
+    );
+    println!();
+    println!("| scalar | avx2 | avx512 | selected vs scalar |");
+    println!("|---|---|---|---|");
+    let isa = |r: &Option<IsaResult>| {
+        r.as_ref()
+            .map(|r| format!("{:.3} ({:.3}–{:.3})", r.median_s, r.min_s, r.max_s))
+            .unwrap_or_else(|| "– (not on this CPU)".into())
+    };
+    println!(
+        "| {} | {} | {} | {:.2}x |",
+        isa(&o.isa.scalar),
+        isa(&o.isa.avx2),
+        isa(&o.isa.avx512),
+        o.isa.speedup_selected_vs_scalar
     );
     println!();
     println!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | read s | load/read | pre-processing s | classification ms |");

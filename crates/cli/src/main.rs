@@ -8,9 +8,11 @@ mod png_out;
 use anyhow::{bail, Context, Result};
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, GradientFilter, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+    Camera, GradientCache, GradientFilter, Isa, RenderRequest, Renderer, Skip, TfSpec,
+    TransferFunction, Variants, Zoom,
 };
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::builder::TypedValueParser;
+use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -77,52 +79,39 @@ pub(crate) struct InfoArgs {
     json: bool,
 }
 
-#[derive(Copy, Clone, ValueEnum)]
-pub(crate) enum SkipArg {
-    None,
-    Bricks,
-    Octree,
-    All,
-}
-#[derive(Copy, Clone, ValueEnum)]
-pub(crate) enum CacheArg {
-    None,
-    Cell,
-    Brick,
-}
-#[derive(Copy, Clone, ValueEnum)]
-pub(crate) enum GradArg {
-    Central,
-    Sobel,
-    Neumann,
-}
-#[derive(Copy, Clone, ValueEnum)]
-pub(crate) enum ClassArg {
-    Post,
-    Pre,
+/// A clap parser for an enum of the render request, by its serde names ([`Variants::NAMES`]).
+fn variant<T: Variants + Send + Sync>() -> impl clap::builder::TypedValueParser<Value = T> {
+    clap::builder::PossibleValuesParser::new(T::NAMES)
+        .map(|s: String| T::parse_name(&s).expect("clap admits only the names"))
 }
 
-/// Options shared by `render` and `bench`.
+/// Options shared by `render` and `bench`: the fields of the render request that are not the camera.
 #[derive(Args, Clone)]
 pub(crate) struct ViewArgs {
     /// Image size, WxH pixels.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
-    pub size: (usize, usize),
+    pub size: (u32, u32),
     /// Transfer function: a preset (ct-bone, ct-soft-tissue, ct-vessels, mr-default) or a JSON file.
     #[arg(long, default_value = "ct-bone")]
     pub tf: String,
     /// Object sample distance, voxels.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
     pub step: f32,
     /// Gradient filter.
-    #[arg(long, value_enum, default_value = "neumann")]
-    pub gradient: GradArg,
+    #[arg(long, default_value = "neumann", value_parser = variant::<GradientFilter>())]
+    pub gradient: GradientFilter,
     /// Turn shading off.
     #[arg(long)]
     pub no_shading: bool,
     /// Classification order.
-    #[arg(long, value_enum, default_value = "post")]
-    pub classification: ClassArg,
+    #[arg(long, default_value = "post", value_parser = variant::<ClassifyMode>())]
+    pub classification: ClassifyMode,
+    /// Instruction set of the render core (a set the CPU lacks is an error).
+    #[arg(long, default_value = "auto", value_parser = variant::<Isa>())]
+    pub isa: Isa,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(Args)]
@@ -144,26 +133,20 @@ struct RenderArgs {
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     roll: f64,
     /// Zoom: pixels per voxel, or `fit`.
-    #[arg(long, default_value = "fit", value_parser = parse_zoom)]
+    #[arg(long, default_value = "fit")]
     zoom: Zoom,
     /// Transparent-region skipping: none, bricks (TBR), octree (TBR+OPR), all (TBR+OPR+CIC).
-    #[arg(long, value_enum, default_value = "all")]
-    skip: SkipArg,
+    #[arg(long, default_value = "all", value_parser = variant::<Skip>())]
+    skip: Skip,
     /// Gradient caching.
-    #[arg(long, value_enum, default_value = "brick")]
-    gradient_cache: CacheArg,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[arg(long, default_value = "brick", value_parser = variant::<GradientCache>())]
+    gradient_cache: GradientCache,
     /// Early ray termination threshold on accumulated opacity.
-    #[arg(long, default_value_t = 0.99)]
+    #[arg(long, default_value_t = 0.99, allow_hyphen_values = true)]
     ert: f32,
     /// Use the plain reference renderer (one thread, nothing skipped or cached).
     #[arg(long)]
     reference: bool,
-    /// Instruction set of the render core: auto, scalar, avx2, avx512.
-    #[arg(long, default_value = "auto")]
-    isa: brickcast_render::Isa,
     /// Render a turntable instead of one view: these azimuths (degrees, comma-separated), written as
     /// OUTPUT with `-NNN` before the extension.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -173,28 +156,15 @@ struct RenderArgs {
     json: bool,
 }
 
-fn parse_size(s: &str) -> Result<(usize, usize), String> {
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("`{s}` is not WxH"))?;
     let p = |v: &str| {
-        v.parse::<usize>()
-            .ok()
-            .filter(|v| (1..=16384).contains(v))
-            .ok_or_else(|| format!("`{v}` is not a size in 1..=16384"))
+        v.parse::<u32>()
+            .map_err(|_| format!("`{v}` is not a size in pixels"))
     };
     Ok((p(w)?, p(h)?))
-}
-
-fn parse_zoom(s: &str) -> Result<Zoom, String> {
-    if s == "fit" {
-        return Ok(Zoom::Fit);
-    }
-    s.parse::<f64>()
-        .ok()
-        .filter(|z| *z > 0.0 && z.is_finite() && *z <= 1000.0)
-        .map(Zoom::Factor)
-        .ok_or_else(|| format!("`{s}` is neither `fit` nor a zoom factor in (0, 1000]"))
 }
 
 impl ViewArgs {
@@ -214,73 +184,54 @@ impl ViewArgs {
             .with_context(|| format!("reading {}", path.display()))?;
         TransferFunction::from_json(&text).with_context(|| format!("in {}", path.display()))
     }
-    pub(crate) fn mode(&self) -> ClassifyMode {
-        match self.classification {
-            ClassArg::Post => ClassifyMode::Post,
-            ClassArg::Pre => ClassifyMode::Pre,
-        }
-    }
-    pub(crate) fn filter(&self) -> GradientFilter {
-        match self.gradient {
-            GradArg::Central => GradientFilter::Central,
-            GradArg::Sobel => GradientFilter::Sobel,
-            GradArg::Neumann => GradientFilter::Neumann,
-        }
-    }
-    pub(crate) fn check(&self) -> Result<()> {
-        if !(self.step.is_finite() && self.step >= 0.01 && self.step <= 16.0) {
-            bail!("--step {} must be in [0.01, 16] voxels", self.step);
-        }
-        Ok(())
-    }
-}
 
-pub(crate) fn skip_of(s: SkipArg) -> Skip {
-    match s {
-        SkipArg::None => Skip::None,
-        SkipArg::Bricks => Skip::Bricks,
-        SkipArg::Octree => Skip::Octree,
-        SkipArg::All => Skip::All,
+    /// The render request these options describe, with the default camera; validated.
+    pub(crate) fn request(&self) -> Result<RenderRequest> {
+        let tf = if brickcast_render::tf::PRESETS.contains(&self.tf.as_str()) {
+            TfSpec::Preset(self.tf.clone())
+        } else {
+            self.transfer_function()?.into()
+        };
+        let req = RenderRequest {
+            width: self.size.0,
+            height: self.size.1,
+            tf,
+            step: self.step,
+            gradient: self.gradient,
+            shading: !self.no_shading,
+            classification: self.classification,
+            isa: self.isa,
+            threads: self.threads,
+            ..Default::default()
+        };
+        req.validate()?;
+        Ok(req)
     }
 }
 
 fn render(a: RenderArgs) -> Result<()> {
-    a.view.check()?;
-    if !(a.ert > 0.0 && a.ert <= 1.0) {
-        bail!("--ert {} must be in (0, 1]", a.ert);
-    }
-    let tf = a.view.transfer_function()?;
+    let mut req = RenderRequest {
+        camera: Camera {
+            azimuth: a.azimuth,
+            elevation: a.elevation,
+            roll: a.roll,
+            zoom: a.zoom,
+            ..Camera::default()
+        },
+        skip: a.skip,
+        gradient_cache: a.gradient_cache,
+        ert: a.ert,
+        reference: a.reference,
+        ..a.view.request()?
+    };
+    req.validate()?;
     let t_setup = std::time::Instant::now();
     let (vol, _) = a.input.load()?;
     let load_s = t_setup.elapsed().as_secs_f64();
-    let mut r = Renderer::new(&vol);
-    r.prepare(&tf, a.view.step, a.view.mode());
+    let r = Renderer::new(&vol);
+    let tf = req.tf.resolve()?;
+    r.prepare(&tf, req.classification, req.step)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
-    let (w, h) = a.view.size;
-    let mut camera = Camera {
-        width: w,
-        height: h,
-        azimuth: a.azimuth,
-        elevation: a.elevation,
-        roll: a.roll,
-        zoom: a.zoom,
-        pan: [0.0; 2],
-    };
-    let opts = RenderOptions {
-        gradient: a.view.filter(),
-        shading: !a.view.no_shading,
-        skip: skip_of(a.skip),
-        gradient_cache: match a.gradient_cache {
-            CacheArg::None => GradientCache::None,
-            CacheArg::Cell => GradientCache::Cell,
-            CacheArg::Brick => GradientCache::Brick,
-        },
-        threads: a.threads,
-        ert: a.ert,
-        reference: a.reference,
-        isa: a.isa,
-        ..Default::default()
-    };
     if !a.azimuths.is_empty() || a.json {
         let azimuths = if a.azimuths.is_empty() {
             vec![a.azimuth]
@@ -289,9 +240,9 @@ fn render(a: RenderArgs) -> Result<()> {
         };
         let mut frames = Vec::new();
         for (i, &az) in azimuths.iter().enumerate() {
-            camera.azimuth = az;
+            req.camera.azimuth = az;
             let t = std::time::Instant::now();
-            let frame = r.render(&camera, &opts);
+            let frame = r.render(&req)?;
             let frame_s = t.elapsed().as_secs_f64();
             let path = if a.azimuths.is_empty() {
                 a.output.clone()
@@ -302,30 +253,31 @@ fn render(a: RenderArgs) -> Result<()> {
             frames.push(serde_json::json!({
                 "azimuth": az, "file": path, "frame_s": frame_s,
                 "prerender_s": frame.counters.prerender_s, "render_s": frame.counters.render_s,
-                "counters": frame.counters,
+                "isa": frame.isa, "counters": frame.counters,
             }));
         }
         let report = serde_json::json!({
             "input": a.input.input, "dims": vol.dims(), "load_s": load_s, "setup_s": setup_s,
-            "frames": frames, "peak_rss_bytes": input::peak_rss_bytes(),
+            "request": req, "frames": frames, "peak_rss_bytes": input::peak_rss_bytes(),
         });
         if a.json {
             println!("{}", serde_json::to_string_pretty(&report)?);
         }
         return Ok(());
     }
-    let frame = r.render(&camera, &opts);
+    let frame = r.render(&req)?;
     png_out::write(&a.output, &frame.image)?;
     if std::env::var_os("BRICKCAST_COUNTERS").is_some() {
         eprintln!("{:#?}", frame.counters);
     }
     let c = frame.counters;
     eprintln!(
-        "wrote {} ({}x{}, zoom {:.3} px/voxel): pre-render {:.1} ms, render {:.1} ms, {} samples, {} visible",
+        "wrote {} ({}x{}, zoom {:.3} px/voxel, {}): pre-render {:.1} ms, render {:.1} ms, {} samples, {} visible",
         a.output.display(),
-        w,
-        h,
+        req.width,
+        req.height,
         frame.zoom,
+        frame.isa.name(),
         c.prerender_s * 1e3,
         c.render_s * 1e3,
         c.samples_taken,
@@ -353,7 +305,7 @@ fn info(a: InfoArgs) -> Result<()> {
     let load_s = t.elapsed().as_secs_f64();
     let peak = input::peak_rss_bytes();
     let t = std::time::Instant::now();
-    let mut r = Renderer::new(&vol);
+    let r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
     // Acceleration bytes are reported at their worst case: every brick visible (a TF that shows everything).
     let all = TransferFunction {
@@ -363,7 +315,7 @@ fn info(a: InfoArgs) -> Result<()> {
         color: vec![[0.0, 1.0, 1.0, 1.0]],
         shading: Default::default(),
     };
-    r.prepare(&all, 1.0, ClassifyMode::Post);
+    r.prepare(&all, ClassifyMode::Post, 1.0)?;
     let accel = r.accel_bytes();
     let mut out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
     out.input = a.input.input.clone();
@@ -435,9 +387,11 @@ fn main() -> ExitCode {
                 size: (1, 1),
                 tf: a.name,
                 step: 1.0,
-                gradient: GradArg::Neumann,
+                gradient: GradientFilter::Neumann,
                 no_shading: false,
-                classification: ClassArg::Post,
+                classification: ClassifyMode::Post,
+                isa: Isa::Auto,
+                threads: None,
             };
             v.transfer_function().map(|tf| println!("{}", tf.to_json()))
         }

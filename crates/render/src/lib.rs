@@ -1,15 +1,25 @@
-//! The renderer of brickcast: the paper's brick-wise ray caster with every acceleration switchable, and the
-//! plain reference renderer that defines the right image.
+//! The renderer of brickcast: the paper's brick-wise ray caster in SIMD lanes, with every acceleration
+//! switchable, and the plain reference renderer that defines the right image.
+//!
+//! A frame is whatever a [`RenderRequest`] says; the [`Renderer`] keeps what frames share (the volume's
+//! statistics, the classification and its CIC, step tables, scratch) and never panics on a request: a bad
+//! one is a [`RenderError`].
 //!
 //! ```no_run
-//! use brickcast_render::{Camera, Renderer, RenderOptions, TransferFunction};
-//! # fn demo(volume: &brickcast_volume::Volume) {
-//! let mut r = Renderer::new(volume);
-//! r.prepare(&TransferFunction::preset("ct-bone").unwrap(), 0.5, brickcast_accel::ClassifyMode::Post);
-//! let frame = r.render(&Camera::new(512, 512), &RenderOptions::default());
+//! use brickcast_render::{Camera, Renderer, RenderRequest};
+//! # fn demo(volume: &brickcast_volume::Volume) -> Result<(), brickcast_render::RenderError> {
+//! let r = Renderer::new(volume);
+//! let req = RenderRequest {
+//!     tf: "ct-bone".into(),
+//!     camera: Camera::default().with_azimuth(30.0),
+//!     ..Default::default()
+//! };
+//! let frame = r.render(&req)?;
 //! let rgba: Vec<u8> = frame.image.to_rgba8();
-//! # }
+//! # Ok(()) }
 //! ```
+//!
+//! The layers, from the volume to the image, are described in `docs/architecture.md`.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 // Loops over the three axes index several arrays at once; an index reads best there.
@@ -19,18 +29,20 @@ pub mod camera;
 mod cast;
 pub mod gradient;
 mod kernel;
+mod plan;
+mod prepare;
 mod reference;
+pub mod request;
 mod simd;
 pub mod tf;
 
-use brickcast_accel::projection;
-use brickcast_accel::{
-    order, AccelBytes, BrickStats, Cic, Classification, ClassifyMode, OpacityTable,
-};
-use brickcast_volume::{BrickAccess, Volume, BRICK};
-pub use camera::{Camera, RayFrame, Zoom};
+use brickcast_accel::{AccelBytes, BrickStats, ClassifyMode, OpacityTable};
+use brickcast_volume::{BrickAccess, Volume};
+pub use camera::{Camera, CameraModel, Projection, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{Kernel, ShadeParams};
+pub use prepare::{ClassifyReport, PrepareReport};
+pub use request::{BlendMode, GradientCache, RenderRequest, RequestError, Skip, TfSpec, Variants};
 pub use simd::Isa;
 use simd::F4;
 use std::collections::HashMap;
@@ -39,71 +51,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 pub use tf::{Lut, TransferFunction};
 
-/// Which transparent regions are skipped (the paper's Figure 10 columns).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Skip {
-    /// Nothing skipped (all bricks processed).
-    None,
-    /// Transparent bricks removed (TBR).
-    Bricks,
-    /// TBR plus octree projection and transparent octree nodes (OPR).
-    Octree,
-    /// TBR + OPR + cell invisibility cache (CIC).
-    All,
-}
-
-/// Gradient caching scheme (the paper's Figure 8).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum GradientCache {
-    /// Every sample computes its eight corner gradients.
-    None,
-    /// Gradients kept while a ray stays in one cell.
-    Cell,
-    /// Gradients kept for the brick being processed (33³ per thread).
-    Brick,
-}
-
-/// Per-frame options that do not change the classification.
-#[derive(Clone, Copy, Debug)]
-pub struct RenderOptions {
-    /// Gradient filter.
-    pub gradient: GradientFilter,
-    /// Blinn–Phong shading on or off.
-    pub shading: bool,
-    /// Skipping of transparent regions.
-    pub skip: Skip,
-    /// Gradient caching.
-    pub gradient_cache: GradientCache,
-    /// Threads (None = all cores of the global pool).
-    pub threads: Option<usize>,
-    /// Early ray termination threshold on accumulated opacity.
-    pub ert: f32,
-    /// Image tile edge, pixels.
-    pub tile: usize,
-    /// Jitter seed (None = no jitter).
-    pub jitter: Option<u64>,
-    /// Use the reference renderer instead (single-threaded, nothing skipped or cached).
-    pub reference: bool,
-    /// Instruction set of the render core.
-    pub isa: Isa,
-}
-
-impl Default for RenderOptions {
-    fn default() -> Self {
-        Self {
-            gradient: GradientFilter::Neumann,
-            shading: true,
-            skip: Skip::All,
-            gradient_cache: GradientCache::Brick,
-            threads: None,
-            ert: 0.99,
-            tile: 64,
-            jitter: None,
-            reference: false,
-            isa: Isa::Auto,
-        }
+impl From<&str> for TfSpec {
+    fn from(name: &str) -> Self {
+        TfSpec::Preset(name.into())
     }
 }
 
@@ -216,58 +166,60 @@ impl Image {
     }
 }
 
-/// One rendered frame.
+/// One rendered frame and what it took.
 #[derive(Clone, Debug)]
 pub struct Frame {
     /// The picture.
     pub image: Image,
     /// What it took.
     pub counters: Counters,
-    /// The zoom factor in effect (pixels per voxel).
+    /// The zoom factor in effect (pixels per voxel of the smallest spacing).
     pub zoom: f64,
+    /// The instruction set the frame ran on (`scalar` for the reference renderer).
+    pub isa: Isa,
+    /// What preparing it classified or built.
+    pub prepare: PrepareReport,
 }
 
-/// What a TF change cost.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
-pub struct ClassifyReport {
-    /// Seconds to rebuild the lookup table and classify every brick's octree.
-    pub seconds: f64,
-    /// Bricks that may hold visible data.
-    pub visible_bricks: usize,
-    /// Bricks whose CIC was reset.
-    pub cic_reset: usize,
+/// Why a frame could not be rendered.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    /// The request is invalid.
+    #[error(transparent)]
+    Request(#[from] RequestError),
+    /// A thread pool of the requested size could not be started.
+    #[error("cannot start a pool of {threads} threads: {reason}")]
+    Threads {
+        /// Threads asked for.
+        threads: usize,
+        /// What the system said.
+        reason: String,
+    },
 }
 
-struct ClassState {
-    lut: Lut,
-    visibility: OpacityTable,
-    class: Classification,
-    mode: ClassifyMode,
-    shading: tf::Shading,
-}
-
-/// A volume ready to render: pre-processed once (statistics), classified per transfer function.
+/// A volume ready to render: pre-processed once (statistics), with the classification, its CIC and the step
+/// tables of recent requests cached.
 ///
-/// `V` is how the renderer holds its volume: a borrow (`&Volume`) for a one-shot render, or an
-/// `Arc<Volume>` where the renderer must own it (the viewer's sessions, which outlive any stack frame).
+/// `V` is how the renderer holds its volume: a borrow (`&Volume`) for a one-shot render, or an `Arc<Volume>`
+/// where the renderer must own it (the viewer's sessions, which outlive any stack frame). Frames may be
+/// rendered from several threads at once.
 pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
     volume: V,
     stats: BrickStats,
-    state: Option<ClassState>,
-    cic: Cic,
-    pools: Mutex<HashMap<usize, std::sync::Arc<rayon::ThreadPool>>>,
+    prepared: prepare::Prepared,
+    pools: Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>,
     scratch: cast::ScratchPool,
 }
 
 impl<V: Deref<Target = Volume>> Renderer<V> {
-    /// Pre-processing: addressing tables and per-brick statistics.
+    /// Pre-processing: per-brick statistics.
     pub fn new(volume: V) -> Self {
         let stats = BrickStats::build(volume.bricks());
         Self {
             volume,
-            cic: Cic::new(stats.brick_count()),
             stats,
-            state: None,
+            prepared: prepare::Prepared::default(),
             pools: Mutex::new(HashMap::new()),
             scratch: cast::ScratchPool::default(),
         }
@@ -278,203 +230,203 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         &self.volume
     }
 
-    /// Pre-rendering after a TF, step or mode change: lookup table, octree classification, and an incremental
-    /// CIC reset (only bricks whose range meets a value whose visibility changed).
+    /// Classifies for `tf` and `mode` and builds the step table for `step` now (a frame does it on demand;
+    /// this measures it, or warms the caches). Only what is not cached is done.
     pub fn prepare(
-        &mut self,
+        &self,
         tf: &TransferFunction,
-        step: f32,
         mode: ClassifyMode,
-    ) -> ClassifyReport {
-        let t = Instant::now();
-        let lut = Lut::new(tf, &self.volume, step);
-        let visibility = tf::visibility(tf, &self.volume, |v| self.stats.bin(v));
-        let class = Classification::new(&self.stats, &visibility, mode);
-        let changed = match &self.state {
-            Some(old) if old.mode == mode => Some(old.visibility.changed(&visibility)),
-            _ => None,
-        };
-        let cic_reset = self.cic.update(&self.stats, &class, changed.as_ref());
-        let visible_bricks = (0..self.stats.brick_count())
-            .filter(|&b| class.brick_visible(b))
-            .count();
-        self.state = Some(ClassState {
-            lut,
-            visibility,
-            class,
-            mode,
-            shading: tf.shading,
-        });
-        ClassifyReport {
-            seconds: t.elapsed().as_secs_f64(),
-            visible_bricks,
-            cic_reset,
+        step: f32,
+    ) -> Result<PrepareReport, RenderError> {
+        tf.validate().map_err(RequestError::from)?;
+        if !request::STEP_RANGE.contains(&step) {
+            return Err(RequestError::OutOfRange {
+                field: "step",
+                value: step.to_string(),
+                expected: format!(
+                    "{} ..= {} voxels",
+                    request::STEP_RANGE.start(),
+                    request::STEP_RANGE.end()
+                ),
+            }
+            .into());
         }
+        let (_, classified) = self
+            .prepared
+            .classified(&self.stats, &self.volume, tf, mode);
+        let (_, table_s) = self.prepared.table(&self.volume, tf, step);
+        Ok(PrepareReport {
+            classified,
+            table_s,
+        })
     }
 
-    /// Bytes of every volume-proportional acceleration structure.
+    /// Bytes of every volume-proportional acceleration structure (the classification and CIC of the last
+    /// frame's transfer function; none before the first).
     pub fn accel_bytes(&self) -> AccelBytes {
+        let c = self.prepared.current();
         AccelBytes {
             qbh: self.stats.qbh_bytes(),
             minmax_octree: self.stats.minmax_bytes(),
-            classification: self
-                .state
+            classification: c
                 .as_ref()
-                .map(|s| s.class.bytes())
+                .map(|c| c.class.bytes())
                 .unwrap_or((self.stats.brick_count() * 66) as u64),
-            cic: self.cic.bytes(),
+            cic: c.as_ref().map(|c| c.cic.bytes()).unwrap_or(0),
         }
     }
 
-    /// The cell invisibility cache.
-    pub fn cic(&self) -> &Cic {
-        &self.cic
-    }
-
-    /// The lookup table of the last [`Renderer::prepare`], if any.
-    pub fn lut(&self) -> Option<&Lut> {
-        self.state.as_ref().map(|s| &s.lut)
-    }
-
-    /// Which stored values the transfer function of the last [`Renderer::prepare`] makes visible, if any.
-    pub fn visibility(&self) -> Option<&OpacityTable> {
-        self.state.as_ref().map(|s| &s.visibility)
+    /// Which stored values the current classification's transfer function makes visible, if any.
+    pub fn visibility(&self) -> Option<OpacityTable> {
+        self.prepared.current().map(|c| c.visibility.clone())
     }
 
     /// Number of CIC cells currently marked invisible.
     pub fn cic_marked(&self) -> u64 {
-        self.cic.marked()
+        self.prepared.current().map(|c| c.cic.marked()).unwrap_or(0)
     }
 
-    fn pool(&self, n: usize) -> std::sync::Arc<rayon::ThreadPool> {
-        let mut pools = self.pools.lock().expect("pool map");
-        pools
-            .entry(n)
-            .or_insert_with(|| {
-                std::sync::Arc::new(
-                    rayon::ThreadPoolBuilder::new()
-                        .num_threads(n)
-                        .build()
-                        .expect("thread pool"),
-                )
-            })
-            .clone()
+    /// True when the CIC marks cell `cell` (brick-local linear index) of brick `b` invisible.
+    pub fn cic_invisible(&self, b: usize, cell: usize) -> bool {
+        self.prepared
+            .current()
+            .is_some_and(|c| c.cic.is_invisible(b, cell))
+    }
+
+    fn pool(&self, n: usize) -> Result<Arc<rayon::ThreadPool>, RenderError> {
+        let mut pools = self.pools.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = pools.get(&n) {
+            return Ok(p.clone());
+        }
+        let p = Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| RenderError::Threads {
+                    threads: n,
+                    reason: e.to_string(),
+                })?,
+        );
+        pools.insert(n, p.clone());
+        Ok(p)
     }
 
     /// Runs `f` on a pool of `threads` threads, or on the current pool when `None`.
-    fn on_threads<R: Send>(&self, threads: Option<usize>, f: impl FnOnce() -> R + Send) -> R {
-        match threads {
-            Some(n) => self.pool(n.max(1)).install(f),
+    fn on_threads<R: Send>(
+        &self,
+        threads: Option<usize>,
+        f: impl FnOnce() -> R + Send,
+    ) -> Result<R, RenderError> {
+        Ok(match threads {
+            Some(n) => self.pool(n)?.install(f),
             None => f(),
-        }
+        })
     }
 
-    /// Renders one frame.
-    ///
-    /// # Panics
-    /// When [`Renderer::prepare`] was not called.
-    pub fn render(&self, camera: &Camera, opts: &RenderOptions) -> Frame {
-        let state = self
-            .state
-            .as_ref()
-            .expect("prepare() must be called before render()");
+    /// Renders the frame `req` describes.
+    pub fn render(&self, req: &RenderRequest) -> Result<Frame, RenderError> {
+        req.validate()?;
         let t_pre = Instant::now();
-        let frame = RayFrame::new(camera, &self.volume);
+        let tf = req.tf.resolve().map_err(RequestError::from)?;
+        let (w, h) = (req.width as usize, req.height as usize);
+        let camera = req.camera.model(&self.volume, w, h)?;
+        let (classified, class_report) =
+            self.prepared
+                .classified(&self.stats, &self.volume, &tf, req.classification);
+        let (lut, table_s) = self.prepared.table(&self.volume, &tf, req.step);
         let dims = self.volume.dims().map(|d| d as i32);
-        let f32m = |m: [[f64; 3]; 3]| m.map(|r| r.map(|v| v as f32));
-        let shade = opts.shading.then(|| ShadeParams {
-            ncol: {
-                let m = f32m(frame.normal_from_gradient.m);
-                std::array::from_fn(|j| F4::load(&[m[0][j], m[1][j], m[2][j], 0.0]))
-            },
-            light: frame.light.map(|v| v as f32),
-            ka: state.shading.ambient,
-            kd: state.shading.diffuse,
-            spec: ShadeParams::spec_table(state.shading.specular, state.shading.shininess),
+        let shade = req.shading.then(|| {
+            let nfg = self
+                .volume
+                .world_from_voxel()
+                .linear()
+                .inverse()
+                .unwrap_or_else(brickcast_volume::Mat3::identity)
+                .transpose();
+            let m = nfg.m.map(|r| r.map(|v| v as f32));
+            ShadeParams {
+                ncol: std::array::from_fn(|j| F4::load(&[m[0][j], m[1][j], m[2][j], 0.0])),
+                light: camera.light().map(|v| v as f32),
+                ka: tf.shading.ambient,
+                kd: tf.shading.diffuse,
+                spec: ShadeParams::spec_table(tf.shading.specular, tf.shading.shininess),
+            }
         });
         let bricks = BrickAccess::new(self.volume.bricks());
         let kernel = Kernel {
             bricks: &bricks,
             dims,
-            lut: &state.lut,
-            mode: state.mode,
-            filter: opts.gradient,
+            lut: &lut,
+            mode: req.classification,
+            filter: req.gradient,
             shade,
-            step: state.lut.step,
-            ert: opts.ert,
+            step: req.step,
+            ert: req.ert,
         };
         let mut counters = Counters::default();
-        let isa = opts.isa.resolve();
-        let pixels = if opts.reference || !cast::fits(&bricks) {
+        // Vector gathers need every brick's neighbourhood within i32 offsets (slices up to about 8192 × 8192
+        // voxels); wider volumes take the reference path.
+        let reference = req.reference || !cast::fits(&bricks);
+        let isa = if reference {
+            Isa::Scalar
+        } else {
+            req.isa.resolve()
+        };
+        let pixels = if reference {
             counters.prerender_s = t_pre.elapsed().as_secs_f64();
             let t = Instant::now();
-            let px = reference::render(&kernel, &frame, opts, &mut counters);
+            let px = reference::render(&kernel, camera.as_ref(), req.jitter, &mut counters);
             counters.render_s = t.elapsed().as_secs_f64();
             px
         } else {
             let counts = self.volume.bricks().brick_counts();
-            let brick_t = frame.projection.template(BRICK as f64);
-            let (w, h) = (frame.width, frame.height);
-            let skip = opts.skip != Skip::None;
-            let bricks: Vec<(u32, projection::Rect)> = order::front_to_back(counts, frame.dir)
-                .filter(|&b| !skip || state.class.brick_visible(b))
-                .filter_map(|b| {
-                    let bc = [
-                        b % counts[0],
-                        (b / counts[0]) % counts[1],
-                        b / (counts[0] * counts[1]),
-                    ];
-                    let (mut r, _) =
-                        brick_t.place(frame.projection.apply(bc.map(|c| (c * BRICK) as f64)), w, h);
-                    // One pixel of slack: a ray is tested against a brick it might touch, never missed.
-                    r = projection::Rect {
-                        x0: (r.x0 - 1).max(0),
-                        y0: (r.y0 - 1).max(0),
-                        x1: (r.x1 + 1).min(w as i32 - 1),
-                        y1: (r.y1 + 1).min(h as i32 - 1),
-                    };
-                    (!r.is_empty()).then_some((b as u32, r))
-                })
-                .collect();
-            let zbuf = matches!(opts.skip, Skip::Octree | Skip::All).then(|| {
-                let ids: Vec<usize> = bricks.iter().map(|b| b.0 as usize).collect();
-                self.on_threads(opts.threads, || {
-                    projection::project_parallel(
-                        &state.class,
-                        counts,
-                        &ids,
-                        &frame.projection,
-                        w,
-                        h,
-                    )
-                    .0
-                })
-            });
-            let plan = cast::FramePlan {
-                bricks,
-                zbuf,
-                class: &state.class,
-                visibility: &state.visibility,
-                cic: &self.cic,
+            let plan = self.on_threads(req.threads, || {
+                plan::plan(camera.as_ref(), &classified.class, counts, req.skip)
+            })?;
+            let frame = cast::FramePlan {
+                bricks: plan.bricks,
+                zbuf: plan.zbuf,
+                class: &classified.class,
+                visibility: &classified.visibility,
+                cic: &classified.cic,
                 brick_counts: counts,
             };
             counters.prerender_s = t_pre.elapsed().as_secs_f64();
             let t = Instant::now();
+            let opts = cast::CastOptions {
+                tile: req.tile as usize,
+                jitter: req.jitter,
+                skip: req.skip,
+                gradient_cache: req.gradient_cache,
+            };
             let pool = &self.scratch;
-            let px = self.on_threads(opts.threads, || {
-                cast::render(&kernel, &frame, &plan, opts, isa, pool, &mut counters)
-            });
+            let px = self.on_threads(req.threads, || {
+                cast::render(
+                    &kernel,
+                    camera.as_ref(),
+                    &frame,
+                    &opts,
+                    isa,
+                    pool,
+                    &mut counters,
+                )
+            })?;
             counters.render_s = t.elapsed().as_secs_f64();
             px
         };
-        Frame {
+        Ok(Frame {
             image: Image {
-                width: frame.width,
-                height: frame.height,
+                width: w,
+                height: h,
                 pixels,
             },
             counters,
-            zoom: frame.zoom,
-        }
+            zoom: camera.zoom(),
+            isa,
+            prepare: PrepareReport {
+                classified: class_report,
+                table_s,
+            },
+        })
     }
 }

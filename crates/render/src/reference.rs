@@ -1,23 +1,25 @@
 //! The reference renderer (DESIGN.md §6): same lattice, filters and TF as the accelerated ray caster, but
 //! no bricks skipped, no octree, no CIC, no gradient cache, one thread, pixel after pixel.
 
-use crate::camera::RayFrame;
+use crate::camera::CameraModel;
 use crate::kernel::{jitter, Kernel};
-use crate::{Counters, RenderOptions};
+use crate::Counters;
 
 pub(crate) fn render(
     k: &Kernel,
-    frame: &RayFrame,
-    opts: &RenderOptions,
+    camera: &dyn CameraModel,
+    jitter_seed: Option<u64>,
     counters: &mut Counters,
 ) -> Vec<[f32; 4]> {
-    let mut out = vec![[0.0f32; 4]; frame.width * frame.height];
+    let (width, height) = camera.size();
+    let mut out = vec![[0.0f32; 4]; width * height];
     let mut g8 = [[0.0f32; 4]; 8];
-    for py in 0..frame.height {
-        for px in 0..frame.width {
+    for py in 0..height {
+        for px in 0..width {
             counters.rays += 1;
-            let j = opts.jitter.map(|s| jitter(px, py, s)).unwrap_or(0.0);
-            let Some(r) = k.setup(frame.ray_origin(px, py), frame.dir, j) else {
+            let j = jitter_seed.map(|s| jitter(px, py, s)).unwrap_or(0.0);
+            let (origin, dir) = camera.ray(px, py);
+            let Some(r) = k.setup(origin, dir, j) else {
                 continue;
             };
             counters.rays_traced += 1;
@@ -45,7 +47,7 @@ pub(crate) fn render(
                     break;
                 }
             }
-            out[py * frame.width + px] = [acc[0], acc[1], acc[2], 1.0 - t];
+            out[py * width + px] = [acc[0], acc[1], acc[2], 1.0 - t];
         }
     }
     out

@@ -3,7 +3,7 @@
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::tf::Units;
-use brickcast_render::{Camera, RenderOptions, Renderer, TransferFunction};
+use brickcast_render::{Camera, RenderRequest, Renderer, TransferFunction};
 use brickcast_volume::Volume;
 
 fn everything_visible() -> TransferFunction {
@@ -17,9 +17,10 @@ fn everything_visible() -> TransferFunction {
 }
 
 fn check_budget(name: &str, vol: &Volume) {
-    let mut r = Renderer::new(vol);
+    let r = Renderer::new(vol);
     // Worst case: every brick visible, so every brick has its CIC.
-    r.prepare(&everything_visible(), 0.5, ClassifyMode::Post);
+    r.prepare(&everything_visible(), ClassifyMode::Post, 0.5)
+        .unwrap();
     let b = r.accel_bytes();
     let pct = 100.0 * b.total() as f64 / vol.storage_bytes() as f64;
     eprintln!("{name}: {b:?} = {pct:.2}% of {} bytes", vol.storage_bytes());
@@ -37,9 +38,10 @@ fn check_budget(name: &str, vol: &Volume) {
     // A real TF allocates the CIC only for visible bricks.
     r.prepare(
         &TransferFunction::preset("ct-bone").unwrap(),
-        0.5,
         ClassifyMode::Post,
-    );
+        0.5,
+    )
+    .unwrap();
     assert!(r.accel_bytes().cic < b.cic);
 }
 
@@ -79,25 +81,22 @@ fn issue2_cic_is_conservative() {
         &brickcast_formats::no_progress,
     )
     .unwrap();
-    let mut r = Renderer::new(&vol);
-    r.prepare(
-        &TransferFunction::preset("ct-vessels").unwrap(),
-        0.5,
-        ClassifyMode::Post,
-    );
+    let r = Renderer::new(&vol);
     let mut marked = 0;
     for az in [0.0, 70.0, 140.0, 210.0, 280.0] {
-        let cam = Camera::new(64, 64)
-            .with_azimuth(az)
-            .with_elevation(az / 10.0);
-        let fast = r.render(&cam, &RenderOptions::default());
-        let reference = r.render(
-            &cam,
-            &RenderOptions {
+        let req = RenderRequest {
+            tf: "ct-vessels".into(),
+            camera: Camera::default().with_azimuth(az).with_elevation(az / 10.0),
+            ..Default::default()
+        }
+        .with_size(64, 64);
+        let fast = r.render(&req).unwrap();
+        let reference = r
+            .render(&RenderRequest {
                 reference: true,
-                ..Default::default()
-            },
-        );
+                ..req
+            })
+            .unwrap();
         assert_eq!(fast.image, reference.image, "azimuth {az}");
         assert!(r.cic_marked() >= marked);
         marked = r.cic_marked();
@@ -110,7 +109,7 @@ fn issue2_cic_is_conservative() {
     for b in 0..bv.brick_count() {
         let bc = bv.brick_coords(b);
         for cell in 0..32 * 32 * 32 {
-            if !r.cic().is_invisible(b, cell) {
+            if !r.cic_invisible(b, cell) {
                 continue;
             }
             let l = [cell % 32, (cell / 32) % 32, cell / 1024];

@@ -6,11 +6,11 @@
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, Image, Isa, RenderOptions, Renderer, Skip, TransferFunction, Zoom,
+    Camera, GradientCache, GradientFilter, Image, Isa, RenderRequest, Renderer, Skip, Zoom,
 };
 use brickcast_volume::Volume;
 
-const SIZE: usize = 96;
+const SIZE: u32 = 96;
 
 /// True when the two float images agree bit for bit (and so in every 8-bit value too).
 fn bit_identical(a: &Image, b: &Image) -> bool {
@@ -40,7 +40,7 @@ fn isas() -> Vec<Isa> {
 }
 
 fn views() -> Vec<Camera> {
-    let c = Camera::new(SIZE, SIZE);
+    let c = Camera::default();
     vec![
         c,
         c.with_azimuth(90.0),
@@ -51,25 +51,30 @@ fn views() -> Vec<Camera> {
     ]
 }
 
-fn check_volume(name: &str, vol: &Volume, filters: &[brickcast_render::GradientFilter]) {
-    let mut r = Renderer::new(vol);
+fn render(r: &Renderer<&Volume>, req: &RenderRequest) -> brickcast_render::Frame {
+    r.render(req).expect("valid request")
+}
+
+fn check_volume(name: &str, vol: &Volume, filters: &[GradientFilter]) {
+    let r = Renderer::new(vol);
     let mut combos = 0;
     let isas = isas();
     for tf_name in ["ct-bone", "ct-soft-tissue", "ct-vessels"] {
-        let tf = TransferFunction::preset(tf_name).unwrap();
-        for mode in [ClassifyMode::Post, ClassifyMode::Pre] {
-            r.prepare(&tf, 0.5, mode);
-            for (vi, cam) in views().iter().enumerate() {
-                let filter = filters[vi % filters.len()];
-                let base = RenderOptions {
-                    gradient: filter,
+        for classification in [ClassifyMode::Post, ClassifyMode::Pre] {
+            for (vi, cam) in views().into_iter().enumerate() {
+                let base = RenderRequest {
+                    tf: tf_name.into(),
+                    classification,
+                    gradient: filters[vi % filters.len()],
+                    camera: cam,
                     ..Default::default()
-                };
-                let reference = r.render(
-                    cam,
-                    &RenderOptions {
+                }
+                .with_size(SIZE, SIZE);
+                let reference = render(
+                    &r,
+                    &RenderRequest {
                         reference: true,
-                        ..base
+                        ..base.clone()
                     },
                 );
                 assert!(
@@ -78,23 +83,26 @@ fn check_volume(name: &str, vol: &Volume, filters: &[brickcast_render::GradientF
                 );
                 for &isa in &isas {
                     for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                        for cache in [
+                        for gradient_cache in [
                             GradientCache::None,
                             GradientCache::Cell,
                             GradientCache::Brick,
                         ] {
                             for threads in [1, 2] {
-                                let o = RenderOptions {
-                                    skip,
-                                    gradient_cache: cache,
-                                    threads: Some(threads),
-                                    isa,
-                                    ..base
-                                };
-                                let f = r.render(cam, &o);
+                                let f = render(
+                                    &r,
+                                    &RenderRequest {
+                                        skip,
+                                        gradient_cache,
+                                        threads: Some(threads),
+                                        isa,
+                                        ..base.clone()
+                                    },
+                                );
+                                assert_eq!(f.isa, isa);
                                 assert!(
                                     bit_identical(&f.image, &reference.image),
-                                    "{name} {tf_name} {mode:?} view {vi} {isa:?} {skip:?} {cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
+                                    "{name} {tf_name} {classification:?} view {vi} {isa:?} {skip:?} {gradient_cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
                                     f.image.max_diff_u8(&reference.image)
                                 );
                                 assert_eq!(
@@ -120,7 +128,7 @@ fn issue2_phantom_accelerations_match_reference() {
         &brickcast_formats::no_progress,
     )
     .unwrap();
-    use brickcast_render::GradientFilter::*;
+    use GradientFilter::*;
     check_volume("phantom", &vol, &[Neumann, Sobel, Central]);
 }
 
@@ -135,7 +143,7 @@ fn issue2_lidc_accelerations_match_reference() {
         &brickcast_formats::no_progress,
     )
     .unwrap();
-    use brickcast_render::GradientFilter::*;
+    use GradientFilter::*;
     check_volume("lidc", &vol, &[Neumann, Central, Sobel]);
 }
 
@@ -148,31 +156,37 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
         &brickcast_formats::no_progress,
     )
     .unwrap();
-    let mut r = Renderer::new(&vol);
-    let cam = Camera::new(SIZE, SIZE).with_azimuth(30.0);
+    let r = Renderer::new(&vol);
     let isas = isas();
     for tf_name in ["ct-bone", "ct-vessels", "ct-soft-tissue", "ct-bone"] {
-        let tf = TransferFunction::preset(tf_name).unwrap();
-        let rep = r.prepare(&tf, 0.5, ClassifyMode::Post);
-        let reference = r.render(
-            &cam,
-            &RenderOptions {
+        let base = RenderRequest {
+            tf: tf_name.into(),
+            camera: Camera::default().with_azimuth(30.0),
+            ..Default::default()
+        }
+        .with_size(SIZE, SIZE);
+        let rep = r
+            .prepare(&base.tf.resolve().unwrap(), ClassifyMode::Post, base.step)
+            .unwrap();
+        let reference = render(
+            &r,
+            &RenderRequest {
                 reference: true,
-                ..Default::default()
+                ..base.clone()
             },
         );
         for frame in 0..3 {
-            let f = r.render(
-                &cam,
-                &RenderOptions {
+            let f = render(
+                &r,
+                &RenderRequest {
                     isa: isas[frame % isas.len()],
-                    ..Default::default()
+                    ..base.clone()
                 },
             );
             assert_eq!(
                 f.image, reference.image,
-                "{tf_name} frame {frame} (CIC reset {} bricks)",
-                rep.cic_reset
+                "{tf_name} frame {frame} ({:?})",
+                rep.classified
             );
             if frame > 0 {
                 assert_eq!(
@@ -185,8 +199,8 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
 }
 
 /// Issue #2, session 4: the jump paths that depend on the step (cells walked sample by sample at steps of half
-/// a voxel or more, cell and node exits computed and rounded below that; CIC walks through marked cells) give
-/// the reference image at other steps too, cold and warm, on the phantom and on the chest CT.
+/// a voxel or more, cell and node exits computed and rounded below that) give the reference image at other
+/// steps too, cold and warm, on the phantom and on the chest CT.
 #[test]
 fn issue2_other_steps_match_reference() {
     let phantom = brickcast_formats::phantom::generate(
@@ -205,10 +219,8 @@ fn issue2_other_steps_match_reference() {
         .0
     });
     let cams = [
-        Camera::new(SIZE, SIZE)
-            .with_azimuth(25.0)
-            .with_elevation(10.0),
-        Camera::new(SIZE, SIZE)
+        Camera::default().with_azimuth(25.0).with_elevation(10.0),
+        Camera::default()
             .with_azimuth(120.0)
             .with_zoom(Zoom::Factor(1.7)),
     ];
@@ -216,17 +228,22 @@ fn issue2_other_steps_match_reference() {
     for (name, vol) in
         std::iter::once(("phantom", &phantom)).chain(lidc.iter().map(|v| ("lidc", v)))
     {
-        let mut r = Renderer::new(vol);
+        let r = Renderer::new(vol);
         for tf_name in ["ct-bone", "ct-soft-tissue"] {
-            let tf = TransferFunction::preset(tf_name).unwrap();
             for step in [0.125f32, 0.3, 1.0, 1.7] {
-                r.prepare(&tf, step, ClassifyMode::Post);
                 for (ci, cam) in cams.iter().enumerate() {
-                    let reference = r.render(
-                        cam,
-                        &RenderOptions {
+                    let base = RenderRequest {
+                        tf: tf_name.into(),
+                        step,
+                        camera: *cam,
+                        ..Default::default()
+                    }
+                    .with_size(SIZE, SIZE);
+                    let reference = render(
+                        &r,
+                        &RenderRequest {
                             reference: true,
-                            ..Default::default()
+                            ..base.clone()
                         },
                     );
                     assert!(reference.counters.samples_visible > 0);
@@ -234,13 +251,13 @@ fn issue2_other_steps_match_reference() {
                     // instruction set.
                     for isa in isas() {
                         for skip in [Skip::All, Skip::All, Skip::Octree] {
-                            let f = r.render(
-                                cam,
-                                &RenderOptions {
+                            let f = render(
+                                &r,
+                                &RenderRequest {
                                     skip,
                                     threads: Some(2),
                                     isa,
-                                    ..Default::default()
+                                    ..base.clone()
                                 },
                             );
                             assert!(

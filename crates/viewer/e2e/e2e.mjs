@@ -67,6 +67,20 @@ try {
   console.log('ct-soft-tissue', JSON.stringify(soft));
   if (soft.h === rotated.h) fail('image unchanged after switching the preset');
 
+  // Another instruction set: the frame says which one ran, and the picture is the same (every path gives
+  // the reference image).
+  const isas = await page.evaluate(() => [...document.getElementById('isa').options].filter((o) => !o.disabled).map((o) => o.value));
+  const other = isas.includes('scalar') ? 'scalar' : isas[0];
+  await page.selectOption('#isa', other);
+  n = await waitStill(n, 'switching the instruction set');
+  const viaOther = await digest();
+  const ranOn = await page.evaluate(() => window.brickcast.last.isa);
+  console.log('instruction sets offered', isas.join(' '), '; now', other, 'ran on', ranOn, JSON.stringify(viaOther));
+  if (ranOn !== other && other !== 'auto') fail(`asked for ${other}, the frame ran on ${ranOn}`);
+  if (viaOther.h !== soft.h) fail('the image changed with the instruction set');
+  await page.selectOption('#isa', 'auto');
+  n = await waitStill(n, 'switching the instruction set back');
+
   // Drag the most opaque opacity point inside the editor down, towards opacity 0.
   const tfBox = await page.locator('#tf').boundingBox();
   const pts = (await page.evaluate(() => window.brickcast.tfPoints()))

@@ -60,7 +60,8 @@ async fn main() {
     let mut sent: HashMap<u64, Instant> = HashMap::new();
     let send_view = |ws_id: &mut u64, az: f64, interactive: bool| {
         *ws_id += 1;
-        let m = serde_json::json!({"type": "view", "id": *ws_id, "azimuth": az, "elevation": 10.0,
+        let m = serde_json::json!({"type": "view", "id": *ws_id,
+            "camera": {"azimuth": az, "elevation": 10.0},
             "width": size, "height": size, "interactive": interactive});
         (Message::Text(m.to_string().into()), *ws_id)
     };
@@ -192,10 +193,14 @@ async fn main() {
     );
 
     // (4) Encoders on one full frame.
-    let mut r = brickcast_render::Renderer::new(state.initial.volume.clone());
-    r.prepare(&tf, 0.5, brickcast_accel::ClassifyMode::Post);
-    let cam = brickcast_render::Camera::new(size, size).with_azimuth(30.0);
-    let img = r.render(&cam, &Default::default()).image;
+    let r = brickcast_render::Renderer::new(state.initial.volume.clone());
+    let req = brickcast_render::RenderRequest {
+        tf: tf.clone().into(),
+        camera: brickcast_render::Camera::default().with_azimuth(30.0),
+        ..Default::default()
+    }
+    .with_size(size as u32, size as u32);
+    let img = r.render(&req).expect("a valid request").image;
     let rgb = img.to_rgb8();
     println!("\n| encoder ({size}x{size}) | ms (median of 9) | bytes |");
     println!("|---|---:|---:|");

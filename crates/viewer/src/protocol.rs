@@ -8,11 +8,9 @@
 //! - Every client message is validated ([`ClientMsg::validate`]) before it touches the renderer.
 //! - One render is in flight per connection; a newer view replaces an older one that has not started.
 
-use brickcast_render::{Counters, GradientFilter, TransferFunction};
+use brickcast_render::{Camera, Counters, RenderRequest, TransferFunction};
 use serde::{Deserialize, Serialize};
 
-/// Largest image edge a client may ask for, pixels.
-pub const MAX_EDGE: usize = 4096;
 /// Largest text message accepted, bytes (bigger ones get an error reply; see also the hard limit).
 pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 /// Messages above this size close the connection (the WebSocket layer refuses them), bytes.
@@ -20,70 +18,23 @@ pub const HARD_MESSAGE_BYTES: usize = 1024 * 1024;
 /// Largest number of points in a transfer function sent by a client.
 pub const MAX_TF_POINTS: usize = 256;
 
-/// A view request.
+/// A view request: the camera and image size of the session's render request, for one frame.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ViewReq {
     /// Client's id for the request (echoed in the frame header; used to measure latency).
     #[serde(default)]
     pub id: u64,
-    /// Degrees about the superior axis.
+    /// The camera, as in [`RenderRequest::camera`] (zoom in pixels per voxel of the full-size image).
     #[serde(default)]
-    pub azimuth: f64,
-    /// Degrees, positive looks down.
-    #[serde(default)]
-    pub elevation: f64,
-    /// Degrees about the view direction.
-    #[serde(default)]
-    pub roll: f64,
-    /// Pixels per voxel; `None` fits the volume.
-    #[serde(default)]
-    pub zoom: Option<f64>,
-    /// Pan in pixels of the full-size image (x right, y down).
-    #[serde(default)]
-    pub pan: [f64; 2],
+    pub camera: Camera,
     /// Full image width, pixels.
-    pub width: usize,
+    pub width: u32,
     /// Full image height, pixels.
-    pub height: usize,
+    pub height: u32,
     /// The user is interacting: render fewer rays (and a larger step), encode as JPEG.
     #[serde(default)]
     pub interactive: bool,
-}
-
-/// Render settings that need a re-classification when they change.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Settings {
-    /// Blinn–Phong shading.
-    pub shading: bool,
-    /// `central`, `sobel` or `neumann`.
-    pub gradient: GradientFilter,
-    /// Object sample distance, voxels.
-    pub step: f32,
-    /// Post- or pre-classification.
-    pub classification: Classification,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        Self {
-            shading: true,
-            gradient: GradientFilter::Neumann,
-            step: 0.5,
-            classification: Classification::Post,
-        }
-    }
-}
-
-/// Classification order on the wire.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Classification {
-    /// Interpolate, then classify.
-    Post,
-    /// Classify, then interpolate.
-    Pre,
 }
 
 /// What the page sends.
@@ -97,8 +48,12 @@ pub enum ClientMsg {
         /// The transfer function.
         tf: TransferFunction,
     },
-    /// Use these settings.
-    Settings(Settings),
+    /// Set these fields of the session's [`RenderRequest`] (`step`, `gradient`, `shading`, `classification`,
+    /// `skip`, `gradient_cache`, `isa`, …): the request's own names and values; unknown fields are refused.
+    Settings {
+        /// The fields, as in the request's JSON.
+        request: serde_json::Map<String, serde_json::Value>,
+    },
     /// List a folder under the root (`""` = the root itself).
     List {
         /// Folder relative to the root, `/`-separated.
@@ -159,32 +114,18 @@ impl ClientMsg {
         Ok(m)
     }
 
-    /// Checks every field's range.
+    /// Checks every field: views and settings by the render request's own validation.
     pub fn validate(&self) -> Result<(), ProtocolError> {
         match self {
             ClientMsg::View(v) => {
-                for (name, a) in [
-                    ("azimuth", v.azimuth),
-                    ("elevation", v.elevation),
-                    ("roll", v.roll),
-                ] {
-                    if !a.is_finite() || a.abs() > 1e6 {
-                        return Err(field(name, format!("{a} is not a finite angle")));
-                    }
+                RenderRequest {
+                    camera: v.camera,
+                    width: v.width,
+                    height: v.height,
+                    ..Default::default()
                 }
-                if let Some(z) = v.zoom {
-                    if !(z.is_finite() && z > 0.0 && z <= 1000.0) {
-                        return Err(field("zoom", format!("{z} is not in (0, 1000]")));
-                    }
-                }
-                if v.pan.iter().any(|p| !p.is_finite() || p.abs() > 1e6) {
-                    return Err(field("pan", "not finite"));
-                }
-                for (name, e) in [("width", v.width), ("height", v.height)] {
-                    if !(1..=MAX_EDGE).contains(&e) {
-                        return Err(field(name, format!("{e} is not in 1..={MAX_EDGE}")));
-                    }
-                }
+                .validate()
+                .map_err(request_error)?;
             }
             ClientMsg::Tf { tf } => {
                 if tf.opacity.len() > MAX_TF_POINTS || tf.color.len() > MAX_TF_POINTS {
@@ -192,19 +133,41 @@ impl ClientMsg {
                 }
                 tf.validate().map_err(|e| field("tf", e.to_string()))?;
             }
-            ClientMsg::Settings(s) => {
-                if !(s.step.is_finite() && (0.05..=8.0).contains(&s.step)) {
-                    return Err(field(
-                        "step",
-                        format!("{} is not in [0.05, 8] voxels", s.step),
-                    ));
-                }
+            ClientMsg::Settings { request } => {
+                apply_settings(&RenderRequest::default(), request)?;
             }
             ClientMsg::List { dir } => check_rel("dir", dir)?,
             ClientMsg::Open { path } => check_rel("path", path)?,
         }
         Ok(())
     }
+}
+
+/// A render request's error as the protocol's.
+fn request_error(e: brickcast_render::RequestError) -> ProtocolError {
+    match e {
+        brickcast_render::RequestError::OutOfRange { field: f, .. } => field(f, e.to_string()),
+        other => field("request", other.to_string()),
+    }
+}
+
+/// `base` with the fields of `settings` set (the request's JSON names; unknown fields refused), validated.
+pub fn apply_settings(
+    base: &RenderRequest,
+    settings: &serde_json::Map<String, serde_json::Value>,
+) -> Result<RenderRequest, ProtocolError> {
+    let mut value =
+        serde_json::to_value(base).map_err(|e| ProtocolError::Malformed(e.to_string()))?;
+    let obj = value
+        .as_object_mut()
+        .ok_or_else(|| ProtocolError::Malformed("request is not an object".into()))?;
+    for (k, v) in settings {
+        obj.insert(k.clone(), v.clone());
+    }
+    let req: RenderRequest =
+        serde_json::from_value(value).map_err(|e| field("request", e.to_string()))?;
+    req.validate().map_err(request_error)?;
+    Ok(req)
 }
 
 fn check_rel(name: &'static str, p: &str) -> Result<(), ProtocolError> {
@@ -267,8 +230,10 @@ pub enum ServerMsg {
         presets: Vec<TransferFunction>,
         /// The transfer function in use.
         tf: TransferFunction,
-        /// The settings in use.
-        settings: Settings,
+        /// The render request in use (camera and size are the page's).
+        request: Box<RenderRequest>,
+        /// The instruction sets this server's CPU can run (`auto` first).
+        isas: Vec<&'static str>,
         /// Whether `open` is available (a root was given).
         can_open: bool,
     },
@@ -329,6 +294,9 @@ pub struct FrameHeader {
     pub render_ms: f64,
     /// Milliseconds of encoding.
     pub encode_ms: f64,
+    /// The instruction set the frame ran on.
+    #[serde(default)]
+    pub isa: String,
     /// Renderer counters of the frame.
     pub counters: Counters,
 }
@@ -368,10 +336,12 @@ mod tests {
             r#"{"type":"view"}"#,
             r#"{"type":"view","width":0,"height":10}"#,
             r#"{"type":"view","width":100000,"height":10}"#,
-            r#"{"type":"view","width":10,"height":10,"zoom":-1}"#,
-            r#"{"type":"view","width":10,"height":10,"azimuth":1e400}"#,
+            r#"{"type":"view","width":10,"height":10,"camera":{"zoom":-1}}"#,
+            r#"{"type":"view","width":10,"height":10,"camera":{"azimuth":1e400}}"#,
             r#"{"type":"view","width":10,"height":10,"extra":1}"#,
-            r#"{"type":"settings","step":0}"#,
+            r#"{"type":"settings","request":{"step":0}}"#,
+            r#"{"type":"settings","request":{"stepp":1}}"#,
+            r#"{"type":"settings","request":{"isa":"avx9000"}}"#,
             r#"{"type":"tf","tf":{"opacity":[],"color":[]}}"#,
             r#"{"type":"tf","tf":{"opacity":[[1,2]],"color":[[0,1,1,1]]}}"#,
             r#"{"type":"open"}"#,
@@ -392,7 +362,7 @@ mod tests {
     #[test]
     fn good_messages_parse() {
         let m = ClientMsg::parse(
-            r#"{"type":"view","id":3,"azimuth":30,"width":512,"height":400,"interactive":true}"#,
+            r#"{"type":"view","id":3,"camera":{"azimuth":30},"width":512,"height":400,"interactive":true}"#,
         )
         .unwrap();
         let ClientMsg::View(v) = m else { panic!() };
@@ -403,7 +373,10 @@ mod tests {
         let tf = TransferFunction::preset("ct-bone").unwrap();
         let text = format!(r#"{{"type":"tf","tf":{}}}"#, tf.to_json());
         assert!(matches!(ClientMsg::parse(&text), Ok(ClientMsg::Tf { .. })));
-        assert!(ClientMsg::parse(r#"{"type":"settings","gradient":"sobel","step":1}"#).is_ok());
+        assert!(ClientMsg::parse(
+            r#"{"type":"settings","request":{"gradient":"sobel","step":1,"skip":"octree"}}"#
+        )
+        .is_ok());
     }
 
     #[test]
@@ -420,6 +393,7 @@ mod tests {
             zoom: 1.0,
             render_ms: 1.0,
             encode_ms: 2.0,
+            isa: "scalar".into(),
             counters: Counters::default(),
         };
         let m = h.pack(b"abc");

@@ -9,11 +9,10 @@
 //! - Rendering runs on blocking threads (and the rayon pool), never on the async runtime's workers.
 
 use crate::image;
-use crate::protocol::{Classification, ClientMsg, FrameHeader, ServerMsg, Settings, ViewReq};
+use crate::protocol::{ClientMsg, FrameHeader, ServerMsg, ViewReq};
 use crate::{AppState, Loaded};
 use axum::extract::ws::{Message, WebSocket};
-use brickcast_accel::ClassifyMode;
-use brickcast_render::{Camera, RenderOptions, Renderer, TransferFunction, Zoom};
+use brickcast_render::{Camera, RenderRequest, Renderer, TransferFunction, Zoom};
 use futures_util::{SinkExt, StreamExt};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -35,14 +34,15 @@ pub const RATE_BURST: f64 = 240.0;
 struct Pending {
     view: Option<ViewReq>,
     tf: Option<TransferFunction>,
-    settings: Option<Settings>,
+    /// Settings messages in order (each sets some fields of the request).
+    settings: Vec<serde_json::Map<String, serde_json::Value>>,
     open: Option<String>,
     closed: bool,
 }
 
 impl Pending {
     fn any(&self) -> bool {
-        self.view.is_some() || self.tf.is_some() || self.settings.is_some() || self.open.is_some()
+        self.view.is_some() || self.tf.is_some() || !self.settings.is_empty() || self.open.is_some()
     }
 }
 
@@ -157,7 +157,13 @@ pub async fn run(socket: WebSocket, state: Arc<AppState>) {
                 match other {
                     ClientMsg::View(v) => p.view = Some(v),
                     ClientMsg::Tf { tf } => p.tf = Some(tf),
-                    ClientMsg::Settings(s) => p.settings = Some(s),
+                    ClientMsg::Settings { request } => {
+                        // Bounded: a client that floods settings keeps only the latest few.
+                        if p.settings.len() >= 16 {
+                            p.settings.remove(0);
+                        }
+                        p.settings.push(request)
+                    }
                     ClientMsg::Open { path } => p.open = Some(path),
                     ClientMsg::List { .. } => unreachable!("handled above"),
                 }
@@ -184,31 +190,21 @@ pub fn default_tf(loaded: &Loaded) -> TransferFunction {
 struct RenderState {
     loaded: Arc<Loaded>,
     renderer: Renderer,
+    /// The session's render request: transfer function and settings (camera and size come with each view).
+    request: RenderRequest,
     tf: TransferFunction,
-    tf_version: u64,
-    settings: Settings,
-    /// (tf_version, step, classification) of the last prepare.
-    prepared: Option<(u64, f32, Classification)>,
     /// Seconds per pixel of the last interactive frame.
     interactive_cost: Option<f64>,
 }
 
-fn mode(c: Classification) -> ClassifyMode {
-    match c {
-        Classification::Post => ClassifyMode::Post,
-        Classification::Pre => ClassifyMode::Pre,
-    }
-}
-
 /// The image edge fraction and step of a frame.
 fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
+    let step = rs.request.step;
     if !v.interactive {
-        return (1.0, rs.settings.step);
+        return (1.0, step);
     }
-    let step = (rs.settings.step * 2.0)
-        .min(MAX_INTERACTIVE_STEP)
-        .max(rs.settings.step);
-    let full = (v.width * v.height) as f64;
+    let step = (step * 2.0).min(MAX_INTERACTIVE_STEP).max(step);
+    let full = v.width as f64 * v.height as f64;
     let scale = match rs.interactive_cost {
         // Pixels scale with the square of the edge.
         Some(c) if c > 0.0 => (INTERACTIVE_TARGET_S / (c * full)).sqrt(),
@@ -220,43 +216,36 @@ fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
 }
 
 /// Renders and encodes one frame (on a blocking thread).
-fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Vec<u8> {
+fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
     let t = Instant::now();
     let (scale, step) = frame_plan(rs, v);
-    let want = (rs.tf_version, step, rs.settings.classification);
-    if rs.prepared != Some(want) {
-        rs.renderer
-            .prepare(&rs.tf, step, mode(rs.settings.classification));
-        rs.prepared = Some(want);
-    }
-    let w = ((v.width as f64 * scale).round() as usize).max(1);
-    let h = ((v.height as f64 * scale).round() as usize).max(1);
+    let w = ((v.width as f64 * scale).round() as u32).max(1);
+    let h = ((v.height as f64 * scale).round() as u32).max(1);
     let camera = Camera {
-        width: w,
-        height: h,
-        azimuth: v.azimuth,
-        elevation: v.elevation,
-        roll: v.roll,
-        zoom: match v.zoom {
-            Some(z) => Zoom::Factor(z * w as f64 / v.width as f64),
-            None => Zoom::Fit,
+        zoom: match v.camera.zoom {
+            Zoom::Factor(z) => Zoom::Factor(z * w as f64 / v.width as f64),
+            Zoom::Fit => Zoom::Fit,
         },
         pan: [
-            v.pan[0] * w as f64 / v.width as f64,
-            v.pan[1] * h as f64 / v.height as f64,
+            v.camera.pan[0] * w as f64 / v.width as f64,
+            v.camera.pan[1] * h as f64 / v.height as f64,
         ],
+        ..v.camera
     };
-    let opts = RenderOptions {
-        gradient: rs.settings.gradient,
-        shading: rs.settings.shading,
-        ..Default::default()
+    let req = RenderRequest {
+        width: w,
+        height: h,
+        camera,
+        step,
+        ..rs.request.clone()
     };
-    let frame = rs.renderer.render(&camera, &opts);
+    let frame = rs.renderer.render(&req).map_err(|e| e.to_string())?;
     let render_s = t.elapsed().as_secs_f64();
     if v.interactive {
-        rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w * h) as f64);
+        rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w as f64 * h as f64));
     }
     let te = Instant::now();
+    let (w, h) = (w as usize, h as usize);
     let rgb = frame.image.to_rgb8();
     let (bytes, format) = if v.interactive {
         (image::jpeg(&rgb, w, h), "jpeg")
@@ -267,17 +256,18 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Vec<u8> {
         id: v.id,
         width: w,
         height: h,
-        display_width: v.width,
-        display_height: v.height,
+        display_width: v.width as usize,
+        display_height: v.height as usize,
         format: format.into(),
         interactive: v.interactive,
         step,
         zoom: frame.zoom * v.width as f64 / w as f64,
         render_ms: render_s * 1e3,
         encode_ms: te.elapsed().as_secs_f64() * 1e3,
+        isa: frame.isa.name().into(),
         counters: frame.counters,
     };
-    header.pack(&bytes)
+    Ok(header.pack(&bytes))
 }
 
 fn volume_msg(rs: &RenderState) -> Message {
@@ -291,13 +281,22 @@ fn volume_msg(rs: &RenderState) -> Message {
 async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender<Message>) {
     let loaded = state.initial.clone();
     let tf = default_tf(&loaded);
+    let request = RenderRequest {
+        tf: tf.clone().into(),
+        ..RenderRequest::default()
+    };
     let hello = ServerMsg::Hello {
         presets: brickcast_render::tf::PRESETS
             .iter()
             .map(|p| TransferFunction::preset(p).expect("preset exists"))
             .collect(),
         tf: tf.clone(),
-        settings: Settings::default(),
+        request: Box::new(request.clone()),
+        isas: std::iter::once(brickcast_render::Isa::Auto)
+            .chain(brickcast_render::Isa::CONCRETE)
+            .filter(|i| i.available())
+            .map(|i| i.name())
+            .collect(),
         can_open: state.root.is_some(),
     };
     if tx.send(text(&hello)).await.is_err() {
@@ -310,10 +309,8 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     let mut rs = RenderState {
         loaded,
         renderer,
+        request,
         tf,
-        tf_version: 0,
-        settings: Settings::default(),
-        prepared: None,
         interactive_cost: None,
     };
     if tx.send(volume_msg(&rs)).await.is_err() {
@@ -343,10 +340,9 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                         return;
                     };
                     rs.tf = default_tf(&loaded);
-                    rs.tf_version += 1;
+                    rs.request.tf = rs.tf.clone().into();
                     rs.loaded = loaded;
                     rs.renderer = renderer;
-                    rs.prepared = None;
                     rs.interactive_cost = None;
                     if tx.send(volume_msg(&rs)).await.is_err() {
                         return;
@@ -360,14 +356,23 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
             }
         }
         if let Some(tf) = p.tf {
+            rs.request.tf = tf.clone().into();
             rs.tf = tf;
-            rs.tf_version += 1;
         }
-        if let Some(s) = p.settings {
-            if s.step != rs.settings.step {
-                rs.interactive_cost = None;
+        for s in &p.settings {
+            match crate::protocol::apply_settings(&rs.request, s) {
+                Ok(req) => {
+                    if req.step != rs.request.step || req.isa != rs.request.isa {
+                        rs.interactive_cost = None;
+                    }
+                    rs.request = req;
+                }
+                Err(e) => {
+                    if tx.send(error(e.to_string())).await.is_err() {
+                        return;
+                    }
+                }
             }
-            rs.settings = s;
         }
         let Some(view) = p.view else { continue };
         let (back, packed) = tokio::task::spawn_blocking(move || {
@@ -377,7 +382,11 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
         .await
         .unwrap_or_else(|e| std::panic::resume_unwind(e.into_panic()));
         rs = back;
-        if tx.send(Message::Binary(packed.into())).await.is_err() {
+        let msg = match packed {
+            Ok(p) => Message::Binary(p.into()),
+            Err(e) => error(e),
+        };
+        if tx.send(msg).await.is_err() {
             return;
         }
     }

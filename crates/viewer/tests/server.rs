@@ -67,9 +67,12 @@ async fn malformed_and_oversized_messages_get_errors() {
         "not json".to_string(),
         "{}".into(),
         json!({"type": "view", "width": 0, "height": 10}).to_string(),
-        json!({"type": "view", "width": 10, "height": 10, "zoom": "big"}).to_string(),
+        json!({"type": "view", "width": 10, "height": 10, "camera": {"zoom": "big"}}).to_string(),
+        json!({"type": "view", "width": 10, "height": 10, "camera": {"azimuth": "NaN"}})
+            .to_string(),
         json!({"type": "tf", "tf": {"opacity": [[0, 2]], "color": [[0, 1, 1, 1]]}}).to_string(),
-        json!({"type": "settings", "step": 100}).to_string(),
+        json!({"type": "settings", "request": {"step": 100}}).to_string(),
+        json!({"type": "settings", "request": {"no_such_setting": true}}).to_string(),
         json!({"type": "launch", "what": "missiles"}).to_string(),
         // Over the 64 KiB soft limit: an error reply, the connection stays.
         json!({"type": "list", "dir": "x".repeat(100_000)}).to_string(),
@@ -106,7 +109,11 @@ async fn message_floods_are_rate_limited() {
     let mut ws = connect(addr).await;
     until_text(&mut ws, "volume").await;
     for _ in 0..1000 {
-        send(&mut ws, json!({"type": "settings", "step": 0.5})).await;
+        send(
+            &mut ws,
+            json!({"type": "settings", "request": {"step": 0.5}}),
+        )
+        .await;
     }
     let (e, _) = until_text(&mut ws, "error").await;
     assert!(e["message"].as_str().unwrap().contains("too many messages"));

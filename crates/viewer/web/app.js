@@ -14,7 +14,8 @@ window.brickcast = stats;
 const cam = { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0] };
 let fitZoom = 1;          // display pixels per voxel of the last frame (to start wheel zoom from `fit`)
 let presets = [];
-let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post' };
+// The render request's settings the page edits (the server's RenderRequest field names).
+let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto' };
 let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24 };
 let points = [];          // editor points: {x (data units), a, r, g, b}
 let basePoints = null;    // points before the window sliders moved them
@@ -48,7 +49,8 @@ function onText(m) {
   switch (m.type) {
     case 'hello':
       presets = m.presets;
-      settings = m.settings;
+      for (const k of Object.keys(settings)) settings[k] = m.request[k];
+      for (const o of $('isa').options) o.disabled = !m.isas.includes(o.value);
       $('preset').innerHTML = presets.map((p) => `<option>${p.name}</option>`).join('') +
         '<option value="">(edited)</option>';
       syncSettingsInputs();
@@ -103,7 +105,7 @@ function onFrame(buf) {
     const c = header.counters;
     const all = Math.max(1, c.samples_taken + c.skipped_brick + c.skipped_projection + c.skipped_octree + c.skipped_cic);
     const pct = (v) => (100 * v / all).toFixed(0) + '%';
-    setStatus(`${header.interactive ? 'moving' : 'still'} ${header.width}×${header.height}` +
+    setStatus(`${header.interactive ? 'moving' : 'still'} ${header.width}×${header.height} ${header.isa}` +
       ` step ${header.step} | render ${header.render_ms.toFixed(0)} ms, encode ${header.encode_ms.toFixed(0)} ms,` +
       ` round trip ${rtt.toFixed(0)} ms | samples ${(c.samples_taken / 1e6).toFixed(2)} M,` +
       ` skipped: bricks ${pct(c.skipped_brick)} projection ${pct(c.skipped_projection)}` +
@@ -136,8 +138,9 @@ function flushView() {
   resizeCanvas();
   const id = nextId++;
   sentAt.set(id, performance.now());
-  send({ type: 'view', id, azimuth: cam.azimuth, elevation: cam.elevation, roll: cam.roll,
-    zoom: cam.zoom, pan: cam.pan, width: view.width, height: view.height, interactive });
+  const camera = { azimuth: cam.azimuth, elevation: cam.elevation, roll: cam.roll,
+    zoom: cam.zoom === null ? 'fit' : cam.zoom, pan: cam.pan };
+  send({ type: 'view', id, camera, width: view.width, height: view.height, interactive });
 }
 
 function resetView() {
@@ -392,17 +395,19 @@ function syncSettingsInputs() {
   $('gradient').value = settings.gradient;
   $('step').value = settings.step;
   $('classification').value = settings.classification;
+  $('isa').value = settings.isa;
   $('ka').value = shadingCoef.ambient; $('kd').value = shadingCoef.diffuse;
   $('ks').value = shadingCoef.specular; $('shininess').value = shadingCoef.shininess;
 }
 function settingsChanged() {
   const step = Number($('step').value);
   settings = { shading: $('shading').checked, gradient: $('gradient').value,
-    step: Number.isFinite(step) ? Math.max(0.05, Math.min(8, step)) : 0.5, classification: $('classification').value };
-  send({ type: 'settings', ...settings });
+    step: Number.isFinite(step) ? step : 0.5, classification: $('classification').value, isa: $('isa').value };
+  // The server checks every value (RenderRequest::validate) and answers an error for one out of range.
+  send({ type: 'settings', request: settings });
   requestView(false);
 }
-['shading', 'gradient', 'step', 'classification'].forEach((id) => $(id).addEventListener('change', settingsChanged));
+['shading', 'gradient', 'step', 'classification', 'isa'].forEach((id) => $(id).addEventListener('change', settingsChanged));
 [['ka', 'ambient'], ['kd', 'diffuse'], ['ks', 'specular'], ['shininess', 'shininess']].forEach(([id, key]) =>
   $(id).addEventListener('change', () => {
     const v = Number($(id).value);

@@ -21,10 +21,10 @@ mod march;
 mod sample;
 mod shade;
 
-use crate::camera::RayFrame;
+use crate::camera::CameraModel;
 use crate::kernel::{jitter, Kernel};
 use crate::simd::{dispatch, Isa, Simd, WithSimd};
-use crate::{Counters, GradientCache, RenderOptions, Skip};
+use crate::{Counters, GradientCache, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::{BrickNodes, Cic, Classification, OpacityTable};
 use brickcast_volume::{BrickWindow, BRICK};
@@ -33,6 +33,15 @@ use march::{CicView, Marched, Ray, Samples, SKIP_ALL, SKIP_BRICKS, SKIP_NONE, SK
 use rayon::prelude::*;
 use sample::WindowTables;
 use shade::{CellMemo, GC_BRICK, GC_CELL, GC_NONE};
+
+/// The request's settings the ray caster reads.
+pub(crate) struct CastOptions {
+    /// Tile edge, pixels.
+    pub tile: usize,
+    pub jitter: Option<u64>,
+    pub skip: Skip,
+    pub gradient_cache: GradientCache,
+}
 
 /// What pre-rendering decided for one frame.
 pub(crate) struct FramePlan<'a> {
@@ -140,9 +149,9 @@ impl Drop for Lease<'_> {
 /// Everything a tile needs.
 struct Ctx<'a> {
     k: &'a Kernel<'a>,
-    frame: &'a RayFrame,
+    camera: &'a dyn CameraModel,
     plan: &'a FramePlan<'a>,
-    opts: &'a RenderOptions,
+    opts: &'a CastOptions,
     skip: u8,
     gc: u8,
 }
@@ -153,20 +162,20 @@ struct Ctx<'a> {
 /// When a brick's window does not fit `i32` offsets (the caller checks [`fits`] first).
 pub(crate) fn render(
     k: &Kernel,
-    frame: &RayFrame,
+    camera: &dyn CameraModel,
     plan: &FramePlan,
-    opts: &RenderOptions,
+    opts: &CastOptions,
     isa: Isa,
     pool: &ScratchPool,
     counters: &mut Counters,
 ) -> Vec<[f32; 4]> {
     let tile = opts.tile.max(1);
-    let (w, h) = (frame.width, frame.height);
+    let (w, h) = camera.size();
     let tiles_x = w.div_ceil(tile);
     let tiles: Vec<usize> = (0..tiles_x * h.div_ceil(tile)).collect();
     let ctx = Ctx {
         k,
-        frame,
+        camera,
         plan,
         opts,
         skip: match opts.skip {
@@ -247,7 +256,7 @@ impl WithSimd for TileJob<'_, '_> {
 /// One tile: its rays set up, then every brick that may hold their samples, in order.
 #[inline(always)]
 fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect) {
-    let (k, frame, plan, opts) = (ctx.k, ctx.frame, ctx.plan, ctx.opts);
+    let (k, camera, plan, opts) = (ctx.k, ctx.camera, ctx.plan, ctx.opts);
     sc.rays.clear();
     sc.live.clear();
     let c = &mut sc.counters;
@@ -258,9 +267,9 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                 .jitter
                 .map(|sd| jitter(px as usize, py as usize, sd))
                 .unwrap_or(0.0);
-            let origin = frame.ray_origin(px as usize, py as usize);
+            let (origin, dir) = camera.ray(px as usize, py as usize);
             let mut ray = Ray {
-                setup: match k.setup(origin, frame.dir, j) {
+                setup: match k.setup(origin, dir, j) {
                     Some(r) => r,
                     None => {
                         sc.rays.push(Ray::missed(px as u32, py as u32));

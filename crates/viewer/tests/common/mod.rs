@@ -92,6 +92,6 @@ pub async fn send(ws: &mut Ws, v: serde_json::Value) {
 }
 
 pub fn view(id: u64, azimuth: f64, size: usize, interactive: bool) -> serde_json::Value {
-    serde_json::json!({"type": "view", "id": id, "azimuth": azimuth, "width": size, "height": size,
-        "interactive": interactive})
+    serde_json::json!({"type": "view", "id": id, "camera": {"azimuth": azimuth}, "width": size,
+        "height": size, "interactive": interactive})
 }
