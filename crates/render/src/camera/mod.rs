@@ -8,7 +8,7 @@
 //! image about the view direction. All angles in degrees.
 //!
 //! Ray generation, brick ordering and node projection ask a [`CameraModel`] for what they need, so that a new
-//! projection is a new module implementing it ([`orthographic`] is the first).
+//! projection is a new module implementing it ([`Orthographic`] is the first).
 
 mod orthographic;
 
