@@ -22,8 +22,10 @@ Conventions that make the two images match (checked by `--self-test`, which CI r
   `d = (-sin a, cos a, 0)` (0 = anterior view, looking posteriorly), up = +z (superior), screen right = d x up.
   VTK gets ParallelProjection on, FocalPoint = the world centre of the voxel box, Position = centre - d * D,
   ViewUp = (0, 0, 1). brickcast's zoom (pixels per voxel of the smallest spacing) is passed explicitly and VTK's
-  ParallelScale is half the image height in mm: `H / 2 * min_spacing / zoom`. VTK reads the .mha with origin and
-  spacing only (axis-aligned LPS, as for the scans used here); oblique scans would need the direction matrix.
+  ParallelScale is half the image height in mm: `H / 2 * min_spacing / zoom`. VTK's fixed-point mapper ignores
+  an image's direction matrix, so for an oblique scan (sag-anon-mr-dicom) both renderers read an axis-aligned
+  copy: the .mha's TransformMatrix set to identity (origin and spacing kept). The picture is then not in patient
+  orientation, but it is the same picture for both, which is what a comparison needs.
 * Sampling. brickcast steps `step` voxels along the ray in voxel space; one voxel of ray length is
   `u = 1 / |L^-1 d|` mm (L = world_from_voxel's linear part). VTK's SampleDistance and InteractiveSampleDistance
   are `step * u` mm, AutoAdjustSampleDistances off, LockSampleDistanceToInputSpacing off, ImageSampleDistance 1.
@@ -110,6 +112,33 @@ def fit_zoom(info, width, height):
     return px_per_mm * min(info["spacing"])
 
 
+def is_oblique(world_from_voxel):
+    """True when the linear part of world_from_voxel is not diagonal (axes not along x, y, z)."""
+    return any(abs(world_from_voxel[r][c]) > 1e-9 for r in range(3) for c in range(3) if r != c)
+
+
+def axis_aligned_header(header):
+    """A MetaImage header (text up to ElementDataFile) with TransformMatrix set to identity."""
+    out = []
+    for line in header.splitlines(keepends=True):
+        key = line.split("=", 1)[0].strip()
+        if key in ("TransformMatrix", "Rotation", "Orientation"):
+            line = f"{key} = 1 0 0 0 1 0 0 0 1\n"
+        out.append(line)
+    return "".join(out)
+
+
+def make_axis_aligned(path):
+    """Rewrites the .mha at `path` with an identity direction (its voxels unchanged)."""
+    raw = open(path, "rb").read()
+    end = raw.index(b"ElementDataFile")
+    end = raw.index(b"\n", end) + 1
+    header = axis_aligned_header(raw[:end].decode("ascii"))
+    with open(path, "wb") as f:
+        f.write(header.encode("ascii"))
+        f.write(raw[end:])
+
+
 def tf_points_in_data_units(tf, value_range):
     lo, hi = value_range
     to_data = (lambda x: lo + x * (hi - lo)) if tf.get("units") == "fraction" else (lambda x: x)
@@ -153,6 +182,12 @@ def self_test():
     a, step, u = 0.3, 0.5, 0.8
     vtk_corrected = 1 - (1 - a) ** (spec["sample_distance_mm"] / u)
     assert abs(vtk_corrected - (1 - (1 - a) ** step)) < 1e-12
+    # Oblique scans are compared on an axis-aligned copy.
+    assert not is_oblique(wfv)
+    assert is_oblique([[0, 0.5, 0, 0], [0.5, 0, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]])
+    h = "NDims = 3\nTransformMatrix = 0 1 0 1 0 0 0 0 1\nOffset = 1 2 3\nElementDataFile = LOCAL\n"
+    assert axis_aligned_header(h) == ("NDims = 3\nTransformMatrix = 1 0 0 0 1 0 0 0 1\nOffset = 1 2 3\n"
+                                      "ElementDataFile = LOCAL\n")
     print("compare_vtk self-test: ok")
 
 
@@ -337,6 +372,12 @@ def main():
     vol = os.path.join(out, "volume.mha")
     run([bc, "convert", args.input, "-o", vol])
     info = json.loads(run([bc, "info", vol, "--json"]))
+    oblique = is_oblique(info["world_from_voxel"])
+    if oblique:
+        make_axis_aligned(vol)
+        info = json.loads(run([bc, "info", vol, "--json"]))
+        print("oblique scan: both renderers read an axis-aligned copy (VTK's mapper ignores directions)",
+              file=sys.stderr)
     tf = json.loads(run([bc, "tf", args.tf]))
     W = H = args.size
     zoom = fit_zoom(info, W, H)
@@ -400,6 +441,7 @@ def main():
     eq_name = min((k for k in variants if s[k]["psnr_db"] >= v["psnr_db"]),
                   key=lambda k: s[k]["median_frame_s"], default=None)
     report = {"input": args.input, "tf": args.tf, "size": W, "step": args.step, "zoom": zoom,
+              "axis_aligned_copy": oblique,
               "azimuths": azimuths, "dims": info["dims"], "cpus": os.cpu_count(), "summary": s,
               "vtk_baseline_rss_bytes": results["vtk"][0]["baseline_rss_bytes"], "raw": results,
               "quality": quality}

@@ -42,23 +42,28 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         // Marks go into the pass's snapshot: taken now if stage 1 did not need it yet.
         bp.cic_snapshot();
     }
-    let len = buf.len;
+    // The columns as separate borrows (their addresses stay in registers) and the length within a chunk (so that
+    // every index below is in bounds by construction).
+    let len = buf.len.min(super::march::CHUNK);
+    let (c_ray, c_cell) = (&mut *buf.ray, &mut *buf.cell);
+    let (c_fx, c_fy, c_fz) = (&mut *buf.fx, &mut *buf.fy, &mut *buf.fz);
+    let (c_val, c_alpha) = (&mut *buf.val, &mut *buf.alpha);
     let mut kept = 0;
     let mut i = 0;
     while i < len {
         let n = S::LANES.min(len - i);
         let mut act = s.m_first(n);
-        let ray = s.i_load(&buf.ray[i..]);
-        let cell = s.i_load(&buf.cell[i..]);
+        let ray = s.i_load(&c_ray[i..]);
+        let cell = s.i_load(&c_cell[i..]);
         let l = [
             cell & mask255,
             s.i_shr::<8>(cell) & mask255,
             s.i_shr::<16>(cell),
         ];
         let f = [
-            s.f_load(&buf.fx[i..]),
-            s.f_load(&buf.fy[i..]),
-            s.f_load(&buf.fz[i..]),
+            s.f_load(&c_fx[i..]),
+            s.f_load(&c_fy[i..]),
+            s.f_load(&c_fz[i..]),
         ];
         let v = sample::corners(s, data, &bp.window, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
@@ -89,14 +94,16 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         let vis = act & s.f_gt(a, zero);
         let vis_bits = s.m_bits(vis);
         if vis_bits != 0 {
-            s.i_store(s.i_compress(vis, ray), &mut buf.ray[kept..]);
-            s.i_store(s.i_compress(vis, cell), &mut buf.cell[kept..]);
-            s.f_store(s.f_compress(vis, f[0]), &mut buf.fx[kept..]);
-            s.f_store(s.f_compress(vis, f[1]), &mut buf.fy[kept..]);
-            s.f_store(s.f_compress(vis, f[2]), &mut buf.fz[kept..]);
-            s.f_store(s.f_compress(vis, val), &mut buf.val[kept..]);
-            s.f_store(s.f_compress(vis, a), &mut buf.alpha[kept..]);
-            kept += vis_bits.count_ones() as usize;
+            // Written at or before where the batch was read (kept ≤ i).
+            let at = kept.min(i);
+            s.i_store(s.i_compress(vis, ray), &mut c_ray[at..]);
+            s.i_store(s.i_compress(vis, cell), &mut c_cell[at..]);
+            s.f_store(s.f_compress(vis, f[0]), &mut c_fx[at..]);
+            s.f_store(s.f_compress(vis, f[1]), &mut c_fy[at..]);
+            s.f_store(s.f_compress(vis, f[2]), &mut c_fz[at..]);
+            s.f_store(s.f_compress(vis, val), &mut c_val[at..]);
+            s.f_store(s.f_compress(vis, a), &mut c_alpha[at..]);
+            kept = at + vis_bits.count_ones() as usize;
         }
         i += n;
     }

@@ -21,6 +21,9 @@ pub(crate) const EDGE: usize = 33;
 const ROWS: usize = EDGE * EDGE;
 /// Grid points.
 const POINTS: usize = EDGE * ROWS;
+/// A run of consecutive grid points is computed as one (plain vector loads) when at least one point in this
+/// many of it is needed; sparser needs are gathered point by point (about four times the cost per point).
+const RUN_SHARE: usize = 4;
 
 /// One thread's cache.
 pub(crate) struct GradCache {
@@ -76,7 +79,8 @@ impl GradCache {
         let (ys, zs) = (ys | ys << 1, zs | zs << 1);
         let lanes = S::LANES;
         let mut computed = 0u64;
-        let mut nb = 0;
+        // Gathered points: interior ones from the front of `todo`, face ones from the back.
+        let (mut n_in, mut n_face) = (0usize, 0usize);
         let mut zbits = zs;
         while zbits != 0 {
             let gz = zbits.trailing_zeros() as usize;
@@ -118,11 +122,14 @@ impl GradCache {
                         *v = (w.origin as i64 + off) as usize;
                     }
                 }
+                let inner_row = (1..=30).contains(&gy) && (1..=30).contains(&gz);
                 let mut x0 = 1;
                 while x0 <= 30 {
                     let n = lanes.min(31 - x0);
                     let run = ((1u64 << n) - 1) << x0;
-                    if todo & run != 0 && sample::row_fits(data.len(), &rows, x0, lanes) {
+                    // A run pays when enough of it is needed; fewer points are gathered one by one.
+                    let needed = (todo & run).count_ones() as usize;
+                    if needed * RUN_SHARE >= n && sample::row_fits(data.len(), &rows, x0, lanes) {
                         let g = sample::gradients_row(s, data, &rows, x0, filter);
                         // Only the run's lanes: the lanes after it may hold points computed before.
                         for c in 0..3 {
@@ -134,35 +141,59 @@ impl GradCache {
                     }
                     x0 += n;
                 }
-                // The rest (points on the brick's faces): gathered, a vector at a time.
+                // The rest, gathered a vector at a time: points whose stencils stay inside the brick apart from
+                // those on its faces (which read through the window's tables).
                 let (y, z) = (gy as i32, gz as i32);
                 while todo != 0 {
                     let x = todo.trailing_zeros() as i32;
                     todo &= todo - 1;
-                    self.todo[nb] = x | y << 8 | z << 16;
-                    self.todo_at[nb] = (at as i32) + x;
-                    nb += 1;
+                    let packed = x | y << 8 | z << 16;
+                    if inner_row && (1..=30).contains(&x) {
+                        self.todo[n_in] = packed;
+                        self.todo_at[n_in] = (at as i32) + x;
+                        n_in += 1;
+                    } else {
+                        n_face += 1;
+                        self.todo[POINTS - n_face] = packed;
+                        self.todo_at[POINTS - n_face] = (at as i32) + x;
+                    }
                 }
             }
         }
         self.cells.fill(0);
+        self.gather(s, data, w, tables, filter, 0, n_in);
+        self.gather(s, data, w, tables, filter, POINTS - n_face, POINTS);
+        computed + (n_in + n_face) as u64
+    }
+
+    /// Computes the gradients of the listed points `todo[from..to]`, a vector at a time.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn gather<S: Simd>(
+        &mut self,
+        s: S,
+        data: &[u16],
+        w: &BrickWindow,
+        tables: &WindowTables,
+        filter: GradientFilter,
+        from: usize,
+        to: usize,
+    ) {
         let mask255 = s.i_splat(255);
-        let mut i = 0;
-        while i < nb {
-            let m = lanes.min(nb - i);
+        let mut i = from;
+        while i < to {
+            let m = S::LANES.min(to - i);
             let p = s.i_load(&self.todo[i..]);
             let g = [p & mask255, s.i_shr::<8>(p) & mask255, s.i_shr::<16>(p)];
             let grad = sample::gradients(s, data, w, tables, filter, &g, s.m_first(m));
-            let at = &self.todo_at[i..i + m];
             for c in 0..3 {
                 let v = s.f_lanes(grad[c]);
-                for (j, &a) in at.iter().enumerate() {
-                    self.g[c][a as usize] = v[j];
+                for j in 0..m {
+                    self.g[c][self.todo_at[i + j] as usize] = v[j];
                 }
             }
             i += m;
         }
-        computed + nb as u64
     }
 
     /// The gradient at a sample: the eight corners of its cell (brick-local `l`) interpolated with weights `f`.

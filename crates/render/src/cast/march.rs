@@ -1,13 +1,15 @@
-//! Stage 1 of a brick pass: which samples of a ray in one brick may be visible.
+//! Stage 1 of a brick pass: which samples of the rays crossing one brick may be visible.
 //!
-//! A ray's samples are tested in batches of consecutive samples (one per lane): in the brick, in a level-2
-//! octree node that may be visible, in a cell the CIC does not know to be invisible (a register lookup and one
-//! gather). The samples that pass are appended to the pass's [`Samples`], compacted, with their cell and
-//! trilinear weights; nothing here waits on what a gather returns, so batches follow each other without
-//! stalls. Large transparent regions (bricks, level-0 and level-1 nodes; every node with a single lane) are
-//! left by jumps: the sample nearest to where the ray leaves the box, then exact positions.
+//! Each lane holds a ray ([`RayLanes`]): its sample index and exact fixed-point position, advanced one sample
+//! per step. Per step every lane's sample is tested: in the brick, in a level-2 octree node that may be
+//! visible (a register lookup in the brick's 512 node bits), in a cell the CIC has not marked (one gather).
+//! The samples that pass are appended to the pass's [`Samples`], compacted, with their ray, cell and trilinear
+//! weights; nothing waits on what a gather returns and nothing branches on one ray, so steps follow each
+//! other without stalls. A lane whose ray leaves the brick hands it back — jumped through any transparent
+//! bricks that follow (the sample nearest to where it leaves the brick, then exact positions) — and takes the
+//! next ray of the brick's queue.
 
-use super::sample;
+use super::sample::FRACTION_UNIT;
 use super::BrickPass;
 use crate::kernel::{cell_of, Kernel, RaySetup};
 use crate::simd::Simd;
@@ -35,38 +37,52 @@ pub(crate) const CHUNK: usize = 8192;
 pub(crate) struct Samples {
     pub len: usize,
     /// The ray (its index in the tile).
-    pub ray: Vec<i32>,
+    pub ray: Column<i32>,
     /// Brick-local cell: `x | y << 8 | z << 16`.
-    pub cell: Vec<i32>,
+    pub cell: Column<i32>,
     /// Trilinear weights.
-    pub fx: Vec<f32>,
-    pub fy: Vec<f32>,
-    pub fz: Vec<f32>,
+    pub fx: Column<f32>,
+    pub fy: Column<f32>,
+    pub fz: Column<f32>,
     /// Post-classification: the interpolated value (clamped to the cell's range); pre: the opacity.
-    pub val: Vec<f32>,
+    pub val: Column<f32>,
     /// Opacity (corrected for the step).
-    pub alpha: Vec<f32>,
+    pub alpha: Column<f32>,
     /// Shaded colour.
-    pub r: Vec<f32>,
-    pub g: Vec<f32>,
-    pub b: Vec<f32>,
+    pub r: Column<f32>,
+    pub g: Column<f32>,
+    pub b: Column<f32>,
+}
+
+/// Slots of a chunk's column: a chunk and a vector more.
+pub(crate) const COLUMN: usize = CHUNK + crate::simd::MAX_LANES;
+
+/// One field of a chunk. A fixed size, so that indexing with a position below [`CHUNK`] needs no check at run
+/// time, and its own allocation, so that stores into it cannot change another column's address (which the
+/// compiler would otherwise reload after every store).
+pub(crate) type Column<T> = Box<[T; COLUMN]>;
+
+fn column<T: Copy + Default>() -> Column<T> {
+    vec![T::default(); COLUMN]
+        .into_boxed_slice()
+        .try_into()
+        .unwrap_or_else(|_| unreachable!("the vector has COLUMN elements"))
 }
 
 impl Samples {
     pub fn new() -> Self {
-        let n = CHUNK + crate::simd::MAX_LANES;
         Self {
             len: 0,
-            ray: vec![0; n],
-            cell: vec![0; n],
-            fx: vec![0.0; n],
-            fy: vec![0.0; n],
-            fz: vec![0.0; n],
-            val: vec![0.0; n],
-            alpha: vec![0.0; n],
-            r: vec![0.0; n],
-            g: vec![0.0; n],
-            b: vec![0.0; n],
+            ray: column(),
+            cell: column(),
+            fx: column(),
+            fy: column(),
+            fz: column(),
+            val: column(),
+            alpha: column(),
+            r: column(),
+            g: column(),
+            b: column(),
         }
     }
 }
@@ -97,13 +113,11 @@ impl Ray {
     }
 }
 
-/// How [`march`] stopped.
+/// How [`march_rays`] stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Marched {
-    /// The ray left the brick.
-    Left,
-    /// The ray has no samples left.
-    Ended,
+    /// Every ray of the pass's queue left the brick or ended.
+    Done,
     /// The chunk is full: run stages 2–4, then march again.
     Full,
 }
@@ -149,17 +163,11 @@ fn exit_k(r: &RaySetup, c: [i32; 3], shift: u32, lo: u32) -> u32 {
 ///
 /// Samples before [`exit_k`] lie half a step inside the box. The next one or two are located exactly as a
 /// sample locates itself and skipped too while their cell is in the box, so that the sample the ray stops at
-/// is the first outside. A single cell holds at most a few samples at steps of half a voxel or more: there the
-/// samples after the current one are simply located one by one (exact, and cheaper than intersecting the box).
+/// is the first outside.
 #[inline(always)]
 pub(crate) fn jump(k: &Kernel, r: &RaySetup, at: &mut u32, cell: [i32; 3], shift: u32) -> u64 {
-    let (mut next, tries) = if shift == 0 && k.step >= 0.5 {
-        // At most ⌈√3 / step⌉ + 1 samples lie in a cell.
-        (*at + 1, 5)
-    } else {
-        (exit_k(r, cell, shift, *at + 1), 2)
-    };
-    for _ in 0..tries {
+    let mut next = exit_k(r, cell, shift, *at + 1);
+    for _ in 0..2 {
         if next >= r.k_end {
             break;
         }
@@ -198,24 +206,6 @@ const SPREAD8: [i32; 16] = {
     t
 };
 
-/// Edge (as a power of two, in cells) of the largest transparent octree node holding brick-local cell `l`, or
-/// `None` when its level-2 node may be visible. The level-2 bit decides (the classification clears the bits
-/// under transparent ancestors); the ancestors only size the jump.
-#[inline(always)]
-pub(crate) fn transparent_node(nodes: &BrickNodes, l: [usize; 3]) -> Option<u32> {
-    let i2 = NODE_SPREAD[l[0] & 31] | NODE_SPREAD[l[1] & 31] << 1 | NODE_SPREAD[l[2] & 31] << 2;
-    if nodes.node_visible(i2) {
-        return None;
-    }
-    if nodes.level0_transparent(i2 >> 6) {
-        return Some(4);
-    }
-    if nodes.level1_transparent(i2 >> 3) {
-        return Some(3);
-    }
-    Some(2)
-}
-
 /// The level-2 bits of a brick as sixteen 32-bit words (node `n` is bit `n & 31` of word `n >> 5`).
 pub(crate) fn node_words(nodes: &BrickNodes) -> [i32; 16] {
     std::array::from_fn(|w| (nodes.l2[w >> 1] >> (32 * (w & 1))) as u32 as i32)
@@ -242,103 +232,282 @@ fn cic_marked<S: Simd>(s: S, bits: &[u32], l: &[S::I; 3], m: S::M) -> S::M {
     s.i_eq(bit, s.i_splat(1)) & m
 }
 
-/// Marches `ray` through the brick of `bp` until it leaves it, ends, or the chunk fills up; appends the samples
-/// that may be visible to `out`.
+/// Lanes of rays in flight through one brick pass ([`march_rays`]), spilled to arrays between calls.
+///
+/// # Invariants
+/// Lane `l` is live iff bit `l` of `live` is set; then it holds ray `id[l]` at sample `at[l] < kend[l]`, whose
+/// fixed-point position (high and low 32 bits per axis) is `hi`/`lo`, and whose step is `dhi`/`dlo`.
+pub(crate) struct RayLanes {
+    id: [i32; 16],
+    at: [i32; 16],
+    kend: [i32; 16],
+    hi: [[i32; 16]; 3],
+    lo: [[i32; 16]; 3],
+    dhi: [[i32; 16]; 3],
+    dlo: [[i32; 16]; 3],
+    live: u32,
+    /// Next entry of the pass's queue of rays.
+    next: usize,
+}
+
+impl RayLanes {
+    pub fn new() -> Self {
+        Self {
+            id: [0; 16],
+            at: [0; 16],
+            kend: [0; 16],
+            hi: [[0; 16]; 3],
+            lo: [[0; 16]; 3],
+            dhi: [[0; 16]; 3],
+            dlo: [[0; 16]; 3],
+            live: 0,
+            next: 0,
+        }
+    }
+
+    /// Starts a brick pass: no lanes, the queue from its start.
+    pub fn begin(&mut self) {
+        self.live = 0;
+        self.next = 0;
+    }
+}
+
+/// Where the ray `r` at sample `at` goes next for the pass over the brick at `base`: `Some(at)` when that
+/// sample lies in the brick (after jumping through transparent bricks, when skipping them); `None` when the ray
+/// ends first or lies in another brick that may be visible (its turn comes with that brick).
+#[inline(always)]
+fn enter<const SKIP: u8>(
+    k: &Kernel,
+    class: &brickcast_accel::Classification,
+    r: &RaySetup,
+    mut at: u32,
+    base: [i32; 3],
+    ray: &mut Ray,
+    c: &mut Counters,
+) -> Option<u32> {
+    loop {
+        if at >= r.k_end {
+            ray.ended = true;
+            ray.k = at;
+            return None;
+        }
+        let cell = cell_of(k.position(r, at));
+        let local = [0, 1, 2].map(|i| cell[i] - base[i]);
+        if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
+            if SKIP >= SKIP_BRICKS && !class.brick_visible(k.bricks.brick_of(cell)) {
+                c.skipped_brick += jump(k, r, &mut at, cell, BRICK_SHIFT as u32);
+                c.jumps[0] += 1;
+                continue;
+            }
+            ray.k = at;
+            return None;
+        }
+        return Some(at);
+    }
+}
+
+/// Puts rays from `queue` into the free lanes of `st` (their current sample in the brick at `base`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn refill<const SKIP: u8>(
+    k: &Kernel,
+    class: &brickcast_accel::Classification,
+    rays: &mut [Ray],
+    queue: &[u32],
+    st: &mut RayLanes,
+    lanes: usize,
+    base: [i32; 3],
+    c: &mut Counters,
+) {
+    let all = ((1u64 << lanes) - 1) as u32;
+    while st.live != all && st.next < queue.len() {
+        let id = queue[st.next];
+        st.next += 1;
+        let ray = &mut rays[id as usize];
+        if ray.finished() {
+            continue;
+        }
+        let r = ray.setup;
+        let Some(at) = enter::<SKIP>(k, class, &r, ray.k, base, ray, c) else {
+            continue;
+        };
+        c.march_calls += 1;
+        let l = (!st.live).trailing_zeros() as usize;
+        let p = k.position(&r, at);
+        st.id[l] = id as i32;
+        st.at[l] = at as i32;
+        st.kend[l] = r.k_end as i32;
+        for a in 0..3 {
+            st.hi[a][l] = (p[a] >> 32) as i32;
+            st.lo[a][l] = p[a] as u32 as i32;
+            st.dhi[a][l] = (r.d_fix[a] >> 32) as i32;
+            st.dlo[a][l] = r.d_fix[a] as u32 as i32;
+        }
+        st.live |= 1 << l;
+    }
+}
+
+/// Stage 1 with a ray per lane: the rays of `queue` (tile indices into `rays`) that may cross the brick of
+/// `bp`, each advanced one sample per step until it leaves the brick, ends, or the chunk fills up; a lane whose
+/// ray leaves takes the next ray of the queue. Appends the samples that may be visible to `out` (rays
+/// interleaved, each in sample order) and returns `Full` when stages 2–4 must run before it is called again.
 ///
 /// `SKIP` is the skipping mode (`SKIP_*`), a constant so that each mode compiles to a loop holding only its own
 /// tests.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn march<S: Simd, const SKIP: u8>(
+pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     s: S,
     k: &Kernel,
     class: &brickcast_accel::Classification,
-    ray: &mut Ray,
-    ray_id: u32,
+    rays: &mut [Ray],
+    queue: &[u32],
+    st: &mut RayLanes,
     bp: &mut BrickPass,
     out: &mut Samples,
     c: &mut Counters,
 ) -> Marched {
-    let r = ray.setup;
-    let steps = bp.steps.get(s, r.d_fix);
     let base = bp.base;
     let base_v = [s.i_splat(base[0]), s.i_splat(base[1]), s.i_splat(base[2])];
     let brick = s.i_splat(BRICK as i32);
-    let id = s.i_splat(ray_id as i32);
-    let mut at = ray.k;
+    let one = s.i_splat(1);
+    let zero = s.i_splat(0);
+    let unit = s.f_splat(FRACTION_UNIT);
+    refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
+    let mut id = s.i_load(&st.id);
+    let mut at = s.i_load(&st.at);
+    let mut kend = s.i_load(&st.kend);
+    let mut hi = [
+        s.i_load(&st.hi[0]),
+        s.i_load(&st.hi[1]),
+        s.i_load(&st.hi[2]),
+    ];
+    let mut lo = [
+        s.i_load(&st.lo[0]),
+        s.i_load(&st.lo[1]),
+        s.i_load(&st.lo[2]),
+    ];
+    let mut dhi = [
+        s.i_load(&st.dhi[0]),
+        s.i_load(&st.dhi[1]),
+        s.i_load(&st.dhi[2]),
+    ];
+    let mut dlo = [
+        s.i_load(&st.dlo[0]),
+        s.i_load(&st.dlo[1]),
+        s.i_load(&st.dlo[2]),
+    ];
+    let mut live = s.m_from_bits(st.live);
+    if SKIP == SKIP_ALL {
+        bp.cic_snapshot();
+    }
+    let Samples {
+        len: out_len,
+        ray: out_ray,
+        cell: out_cell,
+        fx: out_fx,
+        fy: out_fy,
+        fz: out_fz,
+        ..
+    } = out;
+    let mut n = *out_len;
+    // Counted in registers, added once.
+    let (mut steps, mut skipped_octree, mut skipped_cic) = (0u64, 0u64, 0u64);
     let outcome = loop {
-        if at >= r.k_end {
-            ray.ended = true;
-            break Marched::Ended;
+        if s.m_bits(live) == 0 {
+            break Marched::Done;
         }
-        if out.len + S::LANES > CHUNK {
+        if n >= CHUNK - S::LANES {
             break Marched::Full;
         }
-        let p = k.position(&r, at);
-        let valid = s.m_first(S::LANES.min((r.k_end - at) as usize));
-        let pos = sample::positions(s, p, &steps);
-        let l = [
-            pos.cell[0] - base_v[0],
-            pos.cell[1] - base_v[1],
-            pos.cell[2] - base_v[2],
-        ];
-        let inb = s.i_lt_u(l[0], brick) & s.i_lt_u(l[1], brick) & s.i_lt_u(l[2], brick) & valid;
-        let inb_bits = s.m_bits(inb);
-        if inb_bits & 1 == 0 {
-            // The next sample lies in another brick: jump through it when it is transparent, else the ray waits
-            // for that brick's turn.
-            let cell0 = cell_of(p);
-            if SKIP >= SKIP_BRICKS && !class.brick_visible(k.bricks.brick_of(cell0)) {
-                c.skipped_brick += jump(k, &r, &mut at, cell0, BRICK_SHIFT as u32);
-                c.jumps[0] += 1;
-                continue;
+        steps += 1;
+        let l = [hi[0] - base_v[0], hi[1] - base_v[1], hi[2] - base_v[2]];
+        let inb = s.i_lt_u(l[0], brick) & s.i_lt_u(l[1], brick) & s.i_lt_u(l[2], brick);
+        let stay = live & inb & s.i_lt_u(at, kend);
+        let leave = s.m_bits(live & !stay);
+        if leave != 0 {
+            // Rays leaving the brick or ending: handed back (through transparent bricks), their lanes refilled.
+            st.live = s.m_bits(stay);
+            let (ids, ats) = (s.i_lanes(id), s.i_lanes(at));
+            let mut bits = leave;
+            while bits != 0 {
+                let lane = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let ray = &mut rays[ids[lane] as usize];
+                let r = ray.setup;
+                let _ = enter::<SKIP>(k, class, &r, ats[lane] as u32, base, ray, c);
             }
-            break Marched::Left;
+            s.i_store(id, &mut st.id);
+            s.i_store(at, &mut st.at);
+            s.i_store(kend, &mut st.kend);
+            for a in 0..3 {
+                s.i_store(hi[a], &mut st.hi[a]);
+                s.i_store(lo[a], &mut st.lo[a]);
+                s.i_store(dhi[a], &mut st.dhi[a]);
+                s.i_store(dlo[a], &mut st.dlo[a]);
+            }
+            refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
+            id = s.i_load(&st.id);
+            at = s.i_load(&st.at);
+            kend = s.i_load(&st.kend);
+            for a in 0..3 {
+                hi[a] = s.i_load(&st.hi[a]);
+                lo[a] = s.i_load(&st.lo[a]);
+                dhi[a] = s.i_load(&st.dhi[a]);
+                dlo[a] = s.i_load(&st.dlo[a]);
+            }
+            live = s.m_from_bits(st.live);
+            continue;
         }
-        c.iterations += 1;
-        // The brick is convex and the samples lie on a line: the lanes in it are the first `n_in`.
-        let n_in = inb_bits.trailing_ones();
-        debug_assert!(inb_bits == (1u32 << n_in) - 1, "{inb_bits:b}");
-        let mut act = inb;
+        let mut act = stay;
         if SKIP >= SKIP_OCTREE {
             act = act & node_visible(s, &bp.words, &l);
-            if s.m_bits(act) == 0 {
-                // Nothing visible in the batch: a large transparent node is left by one jump (every one when
-                // there is a single lane), a small one by the next batch.
-                let cell0 = cell_of(p);
-                let lu = [0, 1, 2].map(|i| (cell0[i] - base[i]) as usize);
-                if let Some(shift) = transparent_node(&bp.nodes, lu) {
-                    if S::LANES == 1 || shift >= 3 {
-                        c.skipped_octree += jump(k, &r, &mut at, cell0, shift);
-                        c.jumps[1] += 1;
-                        continue;
-                    }
-                }
-            }
-            c.skipped_octree += (inb_bits & !s.m_bits(act)).count_ones() as u64;
+            skipped_octree += (s.m_bits(stay) & !s.m_bits(act)).count_ones() as u64;
         }
         if SKIP == SKIP_ALL {
-            if let Some(bits) = bp.cic_snapshot() {
+            if let Some(bits) = bp.cic.taken() {
                 let marked = cic_marked(s, bits, &l, act);
                 act = act & !marked;
-                c.skipped_cic += s.m_bits(marked).count_ones() as u64;
+                skipped_cic += s.m_bits(marked).count_ones() as u64;
             }
         }
-        let act_bits = s.m_bits(act);
-        if act_bits != 0 {
-            let f = sample::weights(s, &pos.frac);
-            let n = out.len;
-            let packed = l[0] | s.i_shl::<8>(l[1]) | s.i_shl::<16>(l[2]);
-            s.i_store(id, &mut out.ray[n..]);
-            s.i_store(s.i_compress(act, packed), &mut out.cell[n..]);
-            s.f_store(s.f_compress(act, f[0]), &mut out.fx[n..]);
-            s.f_store(s.f_compress(act, f[1]), &mut out.fy[n..]);
-            s.f_store(s.f_compress(act, f[2]), &mut out.fz[n..]);
-            out.len += act_bits.count_ones() as usize;
+        // Appended whatever the mask (no branch on it): with no lane set, nothing counts.
+        let packed = l[0] | s.i_shl::<8>(l[1]) | s.i_shl::<16>(l[2]);
+        let f = [
+            s.i_to_f(s.i_shr::<8>(lo[0])) * unit,
+            s.i_to_f(s.i_shr::<8>(lo[1])) * unit,
+            s.i_to_f(s.i_shr::<8>(lo[2])) * unit,
+        ];
+        s.i_store(s.i_compress(act, id), &mut out_ray[n..]);
+        s.i_store(s.i_compress(act, packed), &mut out_cell[n..]);
+        s.f_store(s.f_compress(act, f[0]), &mut out_fx[n..]);
+        s.f_store(s.f_compress(act, f[1]), &mut out_fy[n..]);
+        s.f_store(s.f_compress(act, f[2]), &mut out_fz[n..]);
+        n += s.m_bits(act).count_ones() as usize;
+        // Every lane one sample on, in exact fixed point: the low words' unsigned wrap carries.
+        for a in 0..3 {
+            let new_lo = lo[a] + dlo[a];
+            let carry = s.i_select(s.i_lt_u(new_lo, lo[a]), one, zero);
+            hi[a] = hi[a] + dhi[a] + carry;
+            lo[a] = new_lo;
         }
-        at += n_in;
+        at = at + one;
     };
-    ray.k = at;
+    *out_len = n;
+    c.iterations += steps;
+    c.skipped_octree += skipped_octree;
+    c.skipped_cic += skipped_cic;
+    // Spill the lanes for the next call.
+    st.live = s.m_bits(live);
+    s.i_store(id, &mut st.id);
+    s.i_store(at, &mut st.at);
+    s.i_store(kend, &mut st.kend);
+    for a in 0..3 {
+        s.i_store(hi[a], &mut st.hi[a]);
+        s.i_store(lo[a], &mut st.lo[a]);
+        s.i_store(dhi[a], &mut st.dhi[a]);
+        s.i_store(dlo[a], &mut st.dlo[a]);
+    }
     outcome
 }
 
@@ -365,6 +534,12 @@ impl<'a> CicView<'a> {
             dirty: [0; 32],
             loaded: false,
         }
+    }
+    /// The snapshot as it is (taken by [`Self::bits`] before); `None` when the brick has no CIC.
+    #[inline(always)]
+    pub fn taken(&self) -> Option<&[u32]> {
+        debug_assert!(self.shared.is_none() || self.loaded);
+        self.shared.map(|_| &self.snapshot[..])
     }
     /// The snapshot, taken now if it was not yet; `None` when the brick has no CIC.
     #[inline(always)]

@@ -3,8 +3,8 @@
 //! §3), in SIMD lanes.
 //!
 //! A tile's pass over one brick runs in chunks of samples, each through four stages:
-//! 1. [`march`]: per ray, its samples in the brick in batches of consecutive samples (one per lane), skipped by
-//!    transparent bricks, octree nodes and CIC cells; the rest collected, compacted;
+//! 1. [`march`]: the rays crossing the brick, one per lane, a sample per step, skipped by transparent bricks,
+//!    octree nodes and CIC cells; the rest collected, compacted;
 //! 2. [`classify`]: all rays' collected samples, whole vectors at a time: corners, the CIC's range test,
 //!    value and opacity; the visible ones kept;
 //! 3. [`shade`]: their colour: classification, gradient (the brick's gradient cache, [`gcache`]), shading;
@@ -26,7 +26,7 @@ use crate::kernel::{jitter, Kernel};
 use crate::simd::{dispatch, Isa, Simd, WithSimd};
 use crate::{Counters, GradientCache, Skip};
 use brickcast_accel::projection::{Rect, ZBuffer};
-use brickcast_accel::{BrickNodes, Cic, Classification, OpacityTable};
+use brickcast_accel::{Cic, Classification, OpacityTable};
 use brickcast_volume::{BrickWindow, BRICK};
 use gcache::GradCache;
 use march::{CicView, Marched, Ray, Samples, SKIP_ALL, SKIP_BRICKS, SKIP_NONE, SKIP_OCTREE};
@@ -61,12 +61,9 @@ pub(crate) struct BrickPass<'a> {
     pub base: [i32; 3],
     pub window: BrickWindow,
     pub tables: WindowTables,
-    pub nodes: BrickNodes,
-    /// `nodes`' level-2 bits as sixteen words (a register table).
+    /// The brick's level-2 octree bits as sixteen words (a register table).
     pub words: [i32; 16],
-    /// Lane offsets of the rays' steps.
-    pub steps: sample::StepCache,
-    cic: CicView<'a>,
+    pub cic: CicView<'a>,
 }
 
 impl<'a> BrickPass<'a> {
@@ -91,6 +88,9 @@ impl<'a> BrickPass<'a> {
 pub(crate) struct Scratch {
     rays: Vec<Ray>,
     live: Vec<u32>,
+    /// The live rays that may cross the brick of the current pass.
+    queue: Vec<u32>,
+    lanes: march::RayLanes,
     samples: Samples,
     cache: GradCache,
     memo: CellMemo,
@@ -104,6 +104,8 @@ impl Scratch {
         Self {
             rays: Vec::new(),
             live: Vec::new(),
+            queue: Vec::new(),
+            lanes: march::RayLanes::new(),
             samples: Samples::new(),
             cache: GradCache::new(),
             memo: CellMemo::new(),
@@ -322,6 +324,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         ];
         let window = k.bricks.window(b).expect("windows fit (checked per frame)");
         let nodes = plan.class.brick_nodes(b);
+        let words = march::node_words(&nodes);
         let cic = CicView::new(
             if ctx.skip == SKIP_ALL {
                 plan.cic.brick_bits(b)
@@ -334,57 +337,52 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             base: bc.map(|v| (v * BRICK) as i32),
             tables: sample::window_tables(&window),
             window,
-            words: march::node_words(&nodes),
-            nodes,
-            steps: sample::StepCache::new(),
+            words,
             cic,
         };
         sc.cache.begin_brick();
-        sc.memo.clear();
+        if ctx.gc == GC_CELL {
+            sc.memo.clear(sc.rays.len());
+        }
         sc.counters.bricks_visited += 1;
-        let mut finished = false;
-        for li in 0..sc.live.len() {
-            let id = sc.live[li];
+        sc.queue.clear();
+        for &id in &sc.live {
             let ray = &sc.rays[id as usize];
-            if !brect.contains(ray.px as i32, ray.py as i32) {
-                continue;
-            }
-            sc.counters.march_calls += 1;
-            loop {
-                let ray = &mut sc.rays[id as usize];
-                if ray.finished() {
-                    break;
-                }
-                let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
-                let t0 = crate::simd::cycles();
-                let outcome = match ctx.skip {
-                    SKIP_NONE => {
-                        march::march::<S, SKIP_NONE>(s, k, class, ray, id, &mut bp, buf, cc)
-                    }
-                    SKIP_BRICKS => {
-                        march::march::<S, SKIP_BRICKS>(s, k, class, ray, id, &mut bp, buf, cc)
-                    }
-                    SKIP_OCTREE => {
-                        march::march::<S, SKIP_OCTREE>(s, k, class, ray, id, &mut bp, buf, cc)
-                    }
-                    _ => march::march::<S, SKIP_ALL>(s, k, class, ray, id, &mut bp, buf, cc),
-                };
-                cc.stage_cycles[0] += crate::simd::cycles() - t0;
-                if outcome != Marched::Full {
-                    finished |= outcome == Marched::Ended;
-                    break;
-                }
-                finished |= chunk(s, ctx, &mut bp, sc);
+            if brect.contains(ray.px as i32, ray.py as i32) {
+                sc.queue.push(id);
             }
         }
-        finished |= chunk(s, ctx, &mut bp, sc);
+        sc.lanes.begin();
+        loop {
+            let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
+            let (rays, queue, st) = (&mut sc.rays[..], &sc.queue[..], &mut sc.lanes);
+            let t0 = crate::simd::cycles();
+            let outcome = match ctx.skip {
+                SKIP_NONE => march::march_rays::<S, SKIP_NONE>(
+                    s, k, class, rays, queue, st, &mut bp, buf, cc,
+                ),
+                SKIP_BRICKS => march::march_rays::<S, SKIP_BRICKS>(
+                    s, k, class, rays, queue, st, &mut bp, buf, cc,
+                ),
+                SKIP_OCTREE => march::march_rays::<S, SKIP_OCTREE>(
+                    s, k, class, rays, queue, st, &mut bp, buf, cc,
+                ),
+                _ => {
+                    march::march_rays::<S, SKIP_ALL>(s, k, class, rays, queue, st, &mut bp, buf, cc)
+                }
+            };
+            cc.stage_cycles[0] += crate::simd::cycles() - t0;
+            if outcome == Marched::Done {
+                break;
+            }
+            chunk(s, ctx, &mut bp, sc);
+        }
+        chunk(s, ctx, &mut bp, sc);
         let (marked, snapshot) = bp.cic.finish();
         sc.counters.cic_marked += marked;
         sc.snapshot = Some(snapshot);
-        if finished {
-            let rays = &sc.rays;
-            sc.live.retain(|&i| !rays[i as usize].finished());
-        }
+        let rays = &sc.rays;
+        sc.live.retain(|&i| !rays[i as usize].finished());
     }
 }
 

@@ -16,27 +16,27 @@ pub(crate) const GC_NONE: u8 = 0;
 pub(crate) const GC_CELL: u8 = 1;
 pub(crate) const GC_BRICK: u8 = 2;
 
-/// What pass 2 keeps between calls of one brick pass: the last sample's cell and corner gradients (the
-/// per-cell cache, which lives as long as a ray stays in one cell).
+/// The per-cell gradient cache: per ray, the cell its last shaded sample lay in and that cell's corner
+/// gradients (kept while the ray stays in the cell, as the paper's per-cell caching).
 pub(crate) struct CellMemo {
-    /// Ray and packed cell of the last sample whose corner gradients are in `g`; `u32::MAX` for none.
-    ray: u32,
-    cell: i32,
-    /// Corner gradients, per corner and component.
-    g: [[f32; 3]; 8],
+    /// Packed cell per ray of the tile; `-1` for none.
+    cell: Vec<i32>,
+    /// Corner gradients per ray: corner `q`, component `a` at `24·ray + 3q + a`.
+    g: Vec<f32>,
 }
 
 impl CellMemo {
     pub fn new() -> Self {
         Self {
-            ray: u32::MAX,
-            cell: 0,
-            g: [[0.0; 3]; 8],
+            cell: Vec::new(),
+            g: Vec::new(),
         }
     }
-    /// Forgets the last cell (a new brick pass).
-    pub fn clear(&mut self) {
-        self.ray = u32::MAX;
+    /// Forgets every ray's cell (a new brick pass: cells are brick-local), for a tile of `rays` rays.
+    pub fn clear(&mut self, rays: usize) {
+        self.cell.clear();
+        self.cell.resize(rays, -1);
+        self.g.resize(rays * 24, 0.0);
     }
 }
 
@@ -77,9 +77,10 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
     if lanes_shade.is_some() && GC == GC_BRICK {
         let t0 = crate::simd::cycles();
         c.gradients_computed += cache.fill(s, data, &bp.window, &bp.tables, k.filter, buf);
-        c.stage_cycles[4] += crate::simd::cycles() - t0;
+        let _ = t0;
     }
     let mask255 = s.i_splat(255);
+    let n_all = n_all.min(super::march::CHUNK);
     let mut i = 0;
     while i < n_all {
         let n = S::LANES.min(n_all - i);
@@ -124,9 +125,8 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
     }
 }
 
-/// Gradients with the per-cell cache: the eight corners are computed once for each run of consecutive
-/// samples of one ray in one cell (the run's first sample, its "leader"), in lanes over the leaders of the
-/// batch, and the run's other samples reuse them. The last cell carries over to the next batch.
+/// Gradients with the per-cell cache: a sample whose ray's last shaded sample lay in the same cell reuses that
+/// cell's corner gradients; the others' eight corners are computed, in lanes over them (compacted), and kept.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn cell_gradients<S: Simd>(
@@ -141,57 +141,62 @@ fn cell_gradients<S: Simd>(
     f: &[S::F; 3],
     c: &mut Counters,
 ) -> [S::F; 3] {
-    // Leaders: samples whose (ray, cell) differs from the sample before.
-    let mut leaders = 0u32;
-    let mut prev = (memo.ray, memo.cell);
-    let mut slot = [0i32; MAX_LANES];
-    let mut count = 0i32;
-    for j in 0..n {
-        let cur = (e.ray[i + j] as u32, e.cell[i + j]);
-        if cur != prev {
-            leaders |= 1 << j;
-            count += 1;
-            prev = cur;
-        }
-        // Which computed set this sample reads: 0 = the memo, 1.. = the leaders in order.
-        slot[j] = count;
-    }
-    let nl = count as usize;
-    c.gradients_computed += 8 * nl as u64;
-    c.gradients_cached += 8 * (n - nl) as u64;
-    // The leaders' cells, compacted to the first lanes.
-    let lm = s.m_from_bits(leaders);
-    let lc = [
-        s.i_compress(lm, l[0]),
-        s.i_compress(lm, l[1]),
-        s.i_compress(lm, l[2]),
-    ];
-    let data = k.bricks.storage();
-    // Back to the samples: lane j takes the leader set `slot[j] − 1`, or the memo for slot 0.
+    // Per lane, its corner gradients in `table` (filled from the memo for hits, computed for misses).
     let mut table = [[[0f32; MAX_LANES]; 3]; 8];
-    for q in 0..8 {
-        let p = [
-            lc[0] + s.i_splat(CORNER[q][0]),
-            lc[1] + s.i_splat(CORNER[q][1]),
-            lc[2] + s.i_splat(CORNER[q][2]),
+    let mut misses = 0u32;
+    for j in 0..n {
+        let (ray, cell) = (e.ray[i + j] as usize, e.cell[i + j]);
+        if memo.cell[ray] == cell {
+            for q in 0..8 {
+                for a in 0..3 {
+                    table[q][a][j] = memo.g[ray * 24 + q * 3 + a];
+                }
+            }
+        } else {
+            misses |= 1 << j;
+        }
+    }
+    let nm = misses.count_ones() as usize;
+    c.gradients_computed += 8 * nm as u64;
+    c.gradients_cached += 8 * (n - nm) as u64;
+    if nm > 0 {
+        // The missing cells, compacted to the first lanes.
+        let mm = s.m_from_bits(misses);
+        let lc = [
+            s.i_compress(mm, l[0]),
+            s.i_compress(mm, l[1]),
+            s.i_compress(mm, l[2]),
         ];
-        let g = sample::gradients(s, data, &bp.window, &bp.tables, k.filter, &p, s.m_first(nl));
-        for a in 0..3 {
-            let computed = s.f_lanes(g[a]);
-            for j in 0..n {
-                table[q][a][j] = match slot[j] {
-                    0 => memo.g[q][a],
-                    t => computed[t as usize - 1],
-                };
+        let data = k.bricks.storage();
+        let mut lanes = [0usize; MAX_LANES];
+        let mut bits = misses;
+        for slot in lanes.iter_mut().take(nm) {
+            *slot = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+        }
+        for q in 0..8 {
+            let p = [
+                lc[0] + s.i_splat(CORNER[q][0]),
+                lc[1] + s.i_splat(CORNER[q][1]),
+                lc[2] + s.i_splat(CORNER[q][2]),
+            ];
+            let g = sample::gradients(s, data, &bp.window, &bp.tables, k.filter, &p, s.m_first(nm));
+            for a in 0..3 {
+                let computed = s.f_lanes(g[a]);
+                for (t, &j) in lanes[..nm].iter().enumerate() {
+                    table[q][a][j] = computed[t];
+                }
             }
         }
-    }
-    // The memo keeps the last sample's corners.
-    memo.ray = e.ray[i + n - 1] as u32;
-    memo.cell = e.cell[i + n - 1];
-    for q in 0..8 {
-        for a in 0..3 {
-            memo.g[q][a] = table[q][a][n - 1];
+        // The memo keeps each ray's newest cell (a later sample of the same ray in this batch overwrites it).
+        for &j in &lanes[..nm] {
+            let ray = e.ray[i + j] as usize;
+            memo.cell[ray] = e.cell[i + j];
+            for q in 0..8 {
+                for a in 0..3 {
+                    memo.g[ray * 24 + q * 3 + a] = table[q][a][j];
+                }
+            }
         }
     }
     let mut out = [s.f_splat(0.0); 3];
