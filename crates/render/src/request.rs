@@ -39,8 +39,8 @@ pub const MAX_ANGLE: f64 = 1e6;
 pub const MAX_PAN: f64 = 1e7;
 /// Largest thread count.
 pub const MAX_THREADS: usize = 1024;
-/// Tile edges accepted, pixels.
-pub const TILE_RANGE: std::ops::RangeInclusive<u32> = 4..=512;
+/// Tile edges accepted, pixels (a tile's rays are numbered in 14 bits of the render core's sample keys).
+pub const TILE_RANGE: std::ops::RangeInclusive<u32> = 4..=128;
 
 /// Which transparent regions are skipped (the paper's Figure 10 columns).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]

@@ -5,7 +5,7 @@
 //! overlap. The visible samples are kept, compacted in place: a batch is written at or before where it was
 //! read, so the writes never pass the reads.
 
-use super::march::{Samples, SKIP_ALL};
+use super::march::{key_cell, Samples, SKIP_ALL};
 use super::sample;
 use super::BrickPass;
 use crate::kernel::Kernel;
@@ -35,7 +35,6 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
     c: &mut Counters,
 ) {
     let data = k.bricks.storage();
-    let mask255 = s.i_splat(255);
     let zero = s.f_splat(0.0);
     let cic = SKIP == SKIP_ALL && bp.has_cic();
     if cic {
@@ -45,7 +44,7 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
     // The columns as separate borrows (their addresses stay in registers) and the length within a chunk (so that
     // every index below is in bounds by construction).
     let len = buf.len.min(super::march::CHUNK);
-    let (c_ray, c_cell) = (&mut *buf.ray, &mut *buf.cell);
+    let c_key = &mut *buf.key;
     let (c_fx, c_fy, c_fz) = (&mut *buf.fx, &mut *buf.fy, &mut *buf.fz);
     let (c_val, c_alpha) = (&mut *buf.val, &mut *buf.alpha);
     let mut kept = 0;
@@ -53,13 +52,8 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
     while i < len {
         let n = S::LANES.min(len - i);
         let mut act = s.m_first(n);
-        let ray = s.i_load(&c_ray[i..]);
-        let cell = s.i_load(&c_cell[i..]);
-        let l = [
-            cell & mask255,
-            s.i_shr::<8>(cell) & mask255,
-            s.i_shr::<16>(cell),
-        ];
+        let key = s.i_load(&c_key[i..]);
+        let l = key_cell(s, key);
         let f = [
             s.f_load(&c_fx[i..]),
             s.f_load(&c_fy[i..]),
@@ -96,8 +90,7 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         if vis_bits != 0 {
             // Written at or before where the batch was read (kept ≤ i).
             let at = kept.min(i);
-            s.i_store(s.i_compress(vis, ray), &mut c_ray[at..]);
-            s.i_store(s.i_compress(vis, cell), &mut c_cell[at..]);
+            s.i_store(s.i_compress(vis, key), &mut c_key[at..]);
             s.f_store(s.f_compress(vis, f[0]), &mut c_fx[at..]);
             s.f_store(s.f_compress(vis, f[1]), &mut c_fy[at..]);
             s.f_store(s.f_compress(vis, f[2]), &mut c_fz[at..]);

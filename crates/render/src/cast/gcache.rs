@@ -69,8 +69,8 @@ impl GradCache {
     ) -> u64 {
         // The cells the samples lie in: one bit each; and which y and z they have at all.
         let (mut ys, mut zs) = (0u64, 0u64);
-        for &c in &e.cell[..e.len] {
-            let (x, y, z) = (c & 255, (c >> 8) & 255, c >> 16);
+        for &c in &e.key[..e.len] {
+            let (x, y, z) = (c & 31, (c >> 5) & 31, (c >> 10) & 31);
             self.cells[(y + 32 * z) as usize] |= 1 << x;
             ys |= 1 << y;
             zs |= 1 << z;

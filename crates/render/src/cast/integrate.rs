@@ -6,7 +6,7 @@
 //! ([`Kernel::composite`]), and the samples of the other rays in between are independent of it, so the CPU
 //! overlaps them.
 
-use super::march::{Ray, Samples};
+use super::march::{key_ray, Ray, Samples};
 use crate::kernel::Kernel;
 use crate::Counters;
 
@@ -17,7 +17,7 @@ pub(crate) fn integrate(k: &Kernel, buf: &Samples, rays: &mut [Ray], c: &mut Cou
     let mut visible = 0u64;
     let mut any = false;
     for e in 0..buf.len {
-        let r = &mut rays[buf.ray[e] as usize];
+        let r = &mut rays[key_ray(buf.key[e])];
         if r.opaque {
             continue;
         }

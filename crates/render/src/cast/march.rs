@@ -36,10 +36,8 @@ pub(crate) const CHUNK: usize = 8192;
 /// vectors.
 pub(crate) struct Samples {
     pub len: usize,
-    /// The ray (its index in the tile).
-    pub ray: Column<i32>,
-    /// Brick-local cell: `x | y << 8 | z << 16`.
-    pub cell: Column<i32>,
+    /// The sample's ray and brick-local cell: `ray << 15 | z << 10 | y << 5 | x` ([`key`]).
+    pub key: Column<i32>,
     /// Trilinear weights.
     pub fx: Column<f32>,
     pub fy: Column<f32>,
@@ -52,6 +50,22 @@ pub(crate) struct Samples {
     pub r: Column<f32>,
     pub g: Column<f32>,
     pub b: Column<f32>,
+}
+
+/// Bits of a sample key holding the cell (5 per axis); the ray's index in the tile is above them.
+pub(crate) const CELL_BITS: u32 = 15;
+
+/// The ray of a sample key.
+#[inline(always)]
+pub(crate) fn key_ray(key: i32) -> usize {
+    (key as u32 >> CELL_BITS) as usize
+}
+
+/// The cell of sample keys, as lanes of brick-local coordinates.
+#[inline(always)]
+pub(crate) fn key_cell<S: Simd>(s: S, key: S::I) -> [S::I; 3] {
+    let m = s.i_splat(31);
+    [key & m, s.i_shr::<5>(key) & m, s.i_shr::<10>(key) & m]
 }
 
 /// Slots of a chunk's column: a chunk and a vector more.
@@ -73,8 +87,7 @@ impl Samples {
     pub fn new() -> Self {
         Self {
             len: 0,
-            ray: column(),
-            cell: column(),
+            key: column(),
             fx: column(),
             fy: column(),
             fz: column(),
@@ -371,7 +384,6 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     let base_v = [s.i_splat(base[0]), s.i_splat(base[1]), s.i_splat(base[2])];
     let brick = s.i_splat(BRICK as i32);
     let one = s.i_splat(1);
-    let zero = s.i_splat(0);
     let unit = s.f_splat(FRACTION_UNIT);
     refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
     let mut id = s.i_load(&st.id);
@@ -398,19 +410,14 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         s.i_load(&st.dlo[2]),
     ];
     let mut live = s.m_from_bits(st.live);
+    let mut ray_key = s.i_shl::<CELL_BITS>(id);
     if SKIP == SKIP_ALL {
         bp.cic_snapshot();
     }
-    let Samples {
-        len: out_len,
-        ray: out_ray,
-        cell: out_cell,
-        fx: out_fx,
-        fy: out_fy,
-        fz: out_fz,
-        ..
-    } = out;
-    let mut n = *out_len;
+    // The columns as arrays (not their boxes: one address load each, here).
+    let out_key = &mut *out.key;
+    let (out_fx, out_fy, out_fz) = (&mut *out.fx, &mut *out.fy, &mut *out.fz);
+    let mut n = out.len;
     // Counted in registers, added once.
     let (mut steps, mut skipped_octree, mut skipped_cic) = (0u64, 0u64, 0u64);
     let outcome = loop {
@@ -457,6 +464,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
                 dlo[a] = s.i_load(&st.dlo[a]);
             }
             live = s.m_from_bits(st.live);
+            ray_key = s.i_shl::<CELL_BITS>(id);
             continue;
         }
         let mut act = stay;
@@ -472,14 +480,13 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
             }
         }
         // Appended whatever the mask (no branch on it): with no lane set, nothing counts.
-        let packed = l[0] | s.i_shl::<8>(l[1]) | s.i_shl::<16>(l[2]);
+        let key = ray_key | l[0] | s.i_shl::<5>(l[1]) | s.i_shl::<10>(l[2]);
         let f = [
             s.i_to_f(s.i_shr::<8>(lo[0])) * unit,
             s.i_to_f(s.i_shr::<8>(lo[1])) * unit,
             s.i_to_f(s.i_shr::<8>(lo[2])) * unit,
         ];
-        s.i_store(s.i_compress(act, id), &mut out_ray[n..]);
-        s.i_store(s.i_compress(act, packed), &mut out_cell[n..]);
+        s.i_store(s.i_compress(act, key), &mut out_key[n..]);
         s.f_store(s.f_compress(act, f[0]), &mut out_fx[n..]);
         s.f_store(s.f_compress(act, f[1]), &mut out_fy[n..]);
         s.f_store(s.f_compress(act, f[2]), &mut out_fz[n..]);
@@ -487,13 +494,12 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         // Every lane one sample on, in exact fixed point: the low words' unsigned wrap carries.
         for a in 0..3 {
             let new_lo = lo[a] + dlo[a];
-            let carry = s.i_select(s.i_lt_u(new_lo, lo[a]), one, zero);
-            hi[a] = hi[a] + dhi[a] + carry;
+            hi[a] = s.i_add_if(s.i_lt_u(new_lo, lo[a]), hi[a] + dhi[a], one);
             lo[a] = new_lo;
         }
         at = at + one;
     };
-    *out_len = n;
+    out.len = n;
     c.iterations += steps;
     c.skipped_octree += skipped_octree;
     c.skipped_cic += skipped_cic;

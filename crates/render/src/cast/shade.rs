@@ -3,13 +3,16 @@
 //! at a time, from several rays at once.
 
 use super::gcache::GradCache;
-use super::march::Samples;
+use super::march::{key_cell, key_ray, Samples, CELL_BITS};
 use super::sample::{self, LaneShade};
 use super::BrickPass;
 use crate::kernel::Kernel;
 use crate::simd::{Simd, MAX_LANES};
 use crate::Counters;
 use brickcast_accel::ClassifyMode;
+
+/// The cell bits of a sample key.
+const CELL_MASK: i32 = (1 << CELL_BITS) - 1;
 
 /// [`shade`]'s `GC` values: [`crate::GradientCache`] as a number.
 pub(crate) const GC_NONE: u8 = 0;
@@ -77,20 +80,14 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
     if lanes_shade.is_some() && GC == GC_BRICK {
         let t0 = crate::simd::cycles();
         c.gradients_computed += cache.fill(s, data, &bp.window, &bp.tables, k.filter, buf);
-        let _ = t0;
+        c.stage_cycles[4] += crate::simd::cycles() - t0;
     }
-    let mask255 = s.i_splat(255);
     let n_all = n_all.min(super::march::CHUNK);
     let mut i = 0;
     while i < n_all {
         let n = S::LANES.min(n_all - i);
         let m = s.m_first(n);
-        let cell = s.i_load(&buf.cell[i..]);
-        let l = [
-            cell & mask255,
-            s.i_shr::<8>(cell) & mask255,
-            s.i_shr::<16>(cell),
-        ];
+        let l = key_cell(s, s.i_load(&buf.key[i..]));
         let f = [
             s.f_load(&buf.fx[i..]),
             s.f_load(&buf.fy[i..]),
@@ -145,7 +142,8 @@ fn cell_gradients<S: Simd>(
     let mut table = [[[0f32; MAX_LANES]; 3]; 8];
     let mut misses = 0u32;
     for j in 0..n {
-        let (ray, cell) = (e.ray[i + j] as usize, e.cell[i + j]);
+        let key = e.key[i + j];
+        let (ray, cell) = (key_ray(key), key & CELL_MASK);
         if memo.cell[ray] == cell {
             for q in 0..8 {
                 for a in 0..3 {
@@ -190,8 +188,9 @@ fn cell_gradients<S: Simd>(
         }
         // The memo keeps each ray's newest cell (a later sample of the same ray in this batch overwrites it).
         for &j in &lanes[..nm] {
-            let ray = e.ray[i + j] as usize;
-            memo.cell[ray] = e.cell[i + j];
+            let key = e.key[i + j];
+            let ray = key_ray(key);
+            memo.cell[ray] = key & CELL_MASK;
             for q in 0..8 {
                 for a in 0..3 {
                     memo.g[ray * 24 + q * 3 + a] = table[q][a][j];

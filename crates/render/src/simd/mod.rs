@@ -187,6 +187,8 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn i_lt_u(self, a: Self::I, b: Self::I) -> Self::M;
     /// `m ? a : b` per lane.
     fn i_select(self, m: Self::M, a: Self::I, b: Self::I) -> Self::I;
+    /// `m ? a + b : a` per lane.
+    fn i_add_if(self, m: Self::M, a: Self::I, b: Self::I) -> Self::I;
 
     /// The mask as bits, lane 0 in bit 0.
     fn m_bits(self, m: Self::M) -> u32;

@@ -167,6 +167,14 @@ impl Simd for Scalar {
     }
 
     #[inline(always)]
+    fn i_add_if(self, m: bool, a: W, b: W) -> W {
+        if m {
+            a + b
+        } else {
+            a
+        }
+    }
+    #[inline(always)]
     fn m_bits(self, m: bool) -> u32 {
         m as u32
     }

@@ -80,6 +80,11 @@ fn compare<S: Simd>(s: S) {
                 "lt_u"
             );
             assert_eq!(il(s.i_select(m, x, y))[l], sc.i_select(mb, u, v).0);
+            assert_eq!(
+                il(s.i_add_if(m, x, y))[l],
+                sc.i_add_if(mb, u, v).0,
+                "add_if"
+            );
         }
         assert_eq!(s.m_bits(m), bits);
         let mut out = [7.0f32; 17];

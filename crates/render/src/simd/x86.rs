@@ -240,6 +240,11 @@ impl Simd for Avx512 {
     }
 
     #[inline(always)]
+    fn i_add_if(self, m: M16, a: I16, b: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access; masked-off lanes keep `a`.
+        I16(unsafe { _mm512_mask_add_epi32(a.0, m.0, a.0, b.0) })
+    }
+    #[inline(always)]
     fn m_bits(self, m: M16) -> u32 {
         m.0 as u32
     }
@@ -524,6 +529,11 @@ impl Simd for Avx2 {
         I8(unsafe { _mm256_blendv_epi8(b.0, a.0, m.0) })
     }
 
+    #[inline(always)]
+    fn i_add_if(self, m: M8, a: I8, b: I8) -> I8 {
+        // SAFETY: AVX2, no memory access; a mask lane is all ones or all zeros.
+        I8(unsafe { _mm256_add_epi32(a.0, _mm256_and_si256(b.0, m.0)) })
+    }
     #[inline(always)]
     fn m_bits(self, m: M8) -> u32 {
         // SAFETY: AVX, no memory access.
