@@ -410,6 +410,9 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         s.i_load(&st.dlo[2]),
     ];
     let mut live = s.m_from_bits(st.live);
+    // Lanes whose ray has left and waits to be handed back; handed back when this many lanes wait.
+    let mut pending = 0u32;
+    let batch = (S::LANES / 4).max(1);
     let mut ray_key = s.i_shl::<CELL_BITS>(id);
     if SKIP == SKIP_ALL {
         bp.cic_snapshot();
@@ -433,17 +436,16 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         let stay = live & inb & s.i_lt_u(at, kend);
         let leave = s.m_bits(live & !stay);
         if leave != 0 {
-            // Rays leaving the brick or ending: handed back (through transparent bricks), their lanes refilled.
-            st.live = s.m_bits(stay);
-            let (ids, ats) = (s.i_lanes(id), s.i_lanes(at));
-            let mut bits = leave;
-            while bits != 0 {
-                let lane = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let ray = &mut rays[ids[lane] as usize];
-                let r = ray.setup;
-                let _ = enter::<SKIP>(k, class, &r, ats[lane] as u32, base, ray, c);
-            }
+            // Rays leaving the brick or ending: their lanes stop (`at` frozen) and wait, so that the lanes are
+            // handed back and refilled several at a time.
+            pending |= leave;
+            live = stay;
+        }
+        if leave != 0
+            && s.m_bits(live).count_ones() as usize <= S::LANES - batch
+            && st.next < queue.len()
+        {
+            st.live = s.m_bits(live);
             s.i_store(id, &mut st.id);
             s.i_store(at, &mut st.at);
             s.i_store(kend, &mut st.kend);
@@ -453,6 +455,8 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
                 s.i_store(dhi[a], &mut st.dhi[a]);
                 s.i_store(dlo[a], &mut st.dlo[a]);
             }
+            hand_back::<SKIP>(k, class, rays, st, pending, base, c);
+            pending = 0;
             refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
             id = s.i_load(&st.id);
             at = s.i_load(&st.at);
@@ -497,7 +501,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
             hi[a] = s.i_add_if(s.i_lt_u(new_lo, lo[a]), hi[a] + dhi[a], one);
             lo[a] = new_lo;
         }
-        at = at + one;
+        at = s.i_add_if(live, at, one);
     };
     out.len = n;
     c.iterations += steps;
@@ -514,7 +518,31 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         s.i_store(dhi[a], &mut st.dhi[a]);
         s.i_store(dlo[a], &mut st.dlo[a]);
     }
+    hand_back::<SKIP>(k, class, rays, st, pending, base, c);
     outcome
+}
+
+/// Hands back the rays of the lanes in `pending` (spilled in `st`, not live): each moves on from the sample
+/// where it left the brick, through any transparent bricks that follow.
+#[inline(always)]
+fn hand_back<const SKIP: u8>(
+    k: &Kernel,
+    class: &brickcast_accel::Classification,
+    rays: &mut [Ray],
+    st: &RayLanes,
+    pending: u32,
+    base: [i32; 3],
+    c: &mut Counters,
+) {
+    debug_assert_eq!(pending & st.live, 0);
+    let mut bits = pending;
+    while bits != 0 {
+        let lane = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        let ray = &mut rays[st.id[lane] as usize];
+        let r = ray.setup;
+        let _ = enter::<SKIP>(k, class, &r, st.at[lane] as u32, base, ray, c);
+    }
 }
 
 /// The CIC of one brick for one pass: a snapshot of its bits (taken at the first test; bits other threads set

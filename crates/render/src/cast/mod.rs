@@ -86,9 +86,9 @@ impl<'a> BrickPass<'a> {
 
 /// Per-thread scratch, reused across tiles and frames ([`ScratchPool`]).
 pub(crate) struct Scratch {
+    /// The tile's rays, row by row.
     rays: Vec<Ray>,
-    live: Vec<u32>,
-    /// The live rays that may cross the brick of the current pass.
+    /// The unfinished rays that may cross the brick of the current pass.
     queue: Vec<u32>,
     lanes: march::RayLanes,
     samples: Samples,
@@ -103,7 +103,6 @@ impl Scratch {
     fn new() -> Self {
         Self {
             rays: Vec::new(),
-            live: Vec::new(),
             queue: Vec::new(),
             lanes: march::RayLanes::new(),
             samples: Samples::new(),
@@ -260,7 +259,8 @@ impl WithSimd for TileJob<'_, '_> {
 fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect) {
     let (k, camera, plan, opts) = (ctx.k, ctx.camera, ctx.plan, ctx.opts);
     sc.rays.clear();
-    sc.live.clear();
+    // Rays not finished yet: only the rays of a pass's queue can finish during it.
+    let mut unfinished = 0usize;
     let c = &mut sc.counters;
     for py in rect.y0..=rect.y1 {
         for px in rect.x0..=rect.x1 {
@@ -304,13 +304,13 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             }
             if !ray.ended {
                 c.rays_traced += 1;
-                sc.live.push(sc.rays.len() as u32);
+                unfinished += 1;
             }
             sc.rays.push(ray);
         }
     }
     for &(b, brect) in &plan.bricks {
-        if sc.live.is_empty() {
+        if unfinished == 0 {
             break;
         }
         if !brect.overlaps(&rect) {
@@ -345,11 +345,17 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             sc.memo.clear(sc.rays.len());
         }
         sc.counters.bricks_visited += 1;
+        // The unfinished rays of the brick's pixels, row by row (the tile's rays are stored so).
         sc.queue.clear();
-        for &id in &sc.live {
-            let ray = &sc.rays[id as usize];
-            if brect.contains(ray.px as i32, ray.py as i32) {
-                sc.queue.push(id);
+        let tw = (rect.x1 - rect.x0 + 1) as usize;
+        for py in brect.y0.max(rect.y0)..=brect.y1.min(rect.y1) {
+            let row = (py - rect.y0) as usize * tw;
+            for px in brect.x0.max(rect.x0)..=brect.x1.min(rect.x1) {
+                let id = row + (px - rect.x0) as usize;
+                debug_assert_eq!((sc.rays[id].px, sc.rays[id].py), (px as u32, py as u32));
+                if !sc.rays[id].finished() {
+                    sc.queue.push(id as u32);
+                }
             }
         }
         sc.lanes.begin();
@@ -382,7 +388,11 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         sc.counters.cic_marked += marked;
         sc.snapshot = Some(snapshot);
         let rays = &sc.rays;
-        sc.live.retain(|&i| !rays[i as usize].finished());
+        unfinished -= sc
+            .queue
+            .iter()
+            .filter(|&&i| rays[i as usize].finished())
+            .count();
     }
 }
 
