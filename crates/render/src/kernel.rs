@@ -67,9 +67,42 @@ pub(crate) const FIX_SHIFT: u32 = 32;
 /// Fixed-point units per voxel.
 const FIX_ONE: f64 = (1u64 << FIX_SHIFT) as f64;
 
+/// `x.round() as i64` (halves away from zero), without the call into the C library that `f64::round` makes on
+/// CPUs without SSE4.1 (the x86-64 baseline). Below `2^52` the truncation and the fraction it leaves are exact;
+/// from there on every `f64` is an integer already.
+#[inline(always)]
+pub(crate) fn round_i64(x: f64) -> i64 {
+    if !(x.abs() < (1u64 << 52) as f64) {
+        return x as i64;
+    }
+    let t = x as i64;
+    let frac = x - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// `x.floor()` inline (see [`round_i64`]; from `2^23` on, for zeros, infinities and NaN, `x` is its own floor).
+#[inline(always)]
+pub(crate) fn floor_f32(x: f32) -> f32 {
+    if !(x.abs() < (1u32 << 23) as f32) || x == 0.0 {
+        return x;
+    }
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
 /// `d_fix` of a step of `step` voxels along the unit direction `dir`.
 pub(crate) fn fixed_step(dir: [f32; 3], step: f32) -> [i64; 3] {
-    dir.map(|d| (d as f64 * step as f64 * FIX_ONE).round() as i64)
+    dir.map(|d| round_i64(d as f64 * step as f64 * FIX_ONE))
 }
 
 /// A ray: the lattice `t_k = t0 + (k + j)·step` (positions in fixed point), how many samples lie in the
@@ -120,16 +153,15 @@ impl Kernel<'_> {
         if t_in.is_nan() || t_out.is_nan() || t_in > t_out {
             return None;
         }
-        let n = ((t_out - t_in) / self.step - j).floor();
+        let n = floor_f32((t_out - t_in) / self.step - j);
         if n < 0.0 {
             return None;
         }
         let mut k_end = n as u32 + 1;
         let mut t0 = t_in;
         let t_first = t_in as f64 + j as f64 * self.step as f64;
-        let mut p0: [i64; 3] = std::array::from_fn(|i| {
-            ((o[i] as f64 + dir[i] as f64 * t_first) * FIX_ONE).round() as i64
-        });
+        let mut p0: [i64; 3] =
+            std::array::from_fn(|i| round_i64((o[i] as f64 + dir[i] as f64 * t_first) * FIX_ONE));
         let hi = self.dims.map(|n| ((n - 1) as i64) << FIX_SHIFT);
         let at = |p0: [i64; 3], k: u32| -> [i64; 3] {
             std::array::from_fn(|i| p0[i] + k as i64 * d_fix[i])
@@ -398,6 +430,43 @@ pub(crate) fn jitter(px: usize, py: usize, seed: u64) -> f32 {
 
 #[cfg(test)]
 mod tests {
+
+    /// The inline roundings equal the standard library's, at halves, near integers, at large magnitudes and
+    /// for the special values.
+    #[test]
+    fn inline_rounding_equals_std() {
+        let mut rnd = brickcast_testing::uniform_rng(7);
+        let mut xs: Vec<f64> = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            0.49999999999999994,
+            4.5e15,
+            -4.5e15,
+        ];
+        xs.extend([f64::INFINITY, f64::NEG_INFINITY, 1e300, -1e300]);
+        for _ in 0..100_000 {
+            let e = (rnd() * 60.0) as i32;
+            let x = (rnd() - 0.5) * 2f64.powi(e);
+            xs.extend([x, x.round() + 0.5, x.round() - 0.5]);
+        }
+        for &x in &xs {
+            assert_eq!(round_i64(x), x.round() as i64, "{x}");
+            let f = x as f32;
+            let (a, b) = (floor_f32(f), f.floor());
+            assert!(
+                a == b && a.is_sign_negative() == b.is_sign_negative()
+                    || (a.is_nan() && b.is_nan()),
+                "{f}"
+            );
+        }
+        assert!(floor_f32(f32::NAN).is_nan());
+    }
+
     use super::*;
     use crate::tf::TransferFunction;
 

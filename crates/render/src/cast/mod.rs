@@ -295,7 +295,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                     ray.ended = true;
                 } else {
                     // Start one sample before the first depth (margin for rounding).
-                    let k0 = ((depth - r.t0) / k.step - j).floor() - 1.0;
+                    let k0 = crate::kernel::floor_f32((depth - r.t0) / k.step - j) - 1.0;
                     if k0 > 0.0 {
                         ray.k = (k0 as u32).min(r.k_end);
                         c.skipped_projection += ray.k as u64;
