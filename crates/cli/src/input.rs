@@ -189,6 +189,11 @@ pub(crate) struct InfoOut {
     pub load_s: f64,
     /// Peak resident memory of the process right after loading, bytes.
     pub load_peak_rss_bytes: Option<u64>,
+    /// Peak resident memory of the process after the acceleration structures are built (for a TF that shows
+    /// every brick: the worst case), bytes.
+    pub peak_rss_bytes: Option<u64>,
+    /// `peak_rss_bytes` over the voxels' bytes (`voxel_bytes`).
+    pub peak_rss_over_voxel_bytes: Option<f64>,
     pub preprocess_s: f64,
     pub bricks: [usize; 3],
     pub brick_count: usize,
@@ -233,6 +238,8 @@ pub(crate) fn describe(
         notes: r.notes.clone(),
         load_s,
         load_peak_rss_bytes: None,
+        peak_rss_bytes: None,
+        peak_rss_over_voxel_bytes: None,
         preprocess_s,
         bricks: vol.bricks().brick_counts(),
         brick_count: vol.bricks().brick_count(),
@@ -314,6 +321,13 @@ pub(crate) fn print_info(o: &InfoOut) {
             "load memory     peak resident {} bytes = {:.2}x the bricked volume",
             p,
             p as f64 / o.storage_bytes as f64
+        );
+    }
+    if let Some(p) = o.peak_rss_bytes {
+        println!(
+            "peak memory     {} bytes = {:.2}x the voxels' bytes, acceleration structures included",
+            p,
+            p as f64 / o.voxel_bytes as f64
         );
     }
     println!(

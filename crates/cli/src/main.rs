@@ -320,6 +320,10 @@ fn info(a: InfoArgs) -> Result<()> {
     let mut out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
     out.input = a.input.input.clone();
     out.load_peak_rss_bytes = peak;
+    out.peak_rss_bytes = input::peak_rss_bytes();
+    out.peak_rss_over_voxel_bytes = out
+        .peak_rss_bytes
+        .map(|p| p as f64 / out.voxel_bytes as f64);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {

@@ -73,8 +73,85 @@ fn capsule(p: [f64; 3], a: [f64; 3], b: [f64; 3], radius: f64) -> f64 {
     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - radius
 }
 
+const HEAD_C: [f64; 3] = [0.0, 0.0, 0.0];
+const HEAD_R: [f64; 3] = [0.72, 0.84, 0.86];
+/// The head's smallest radius: ellipsoid distances are scaled by a shape's smallest radius.
+const RMIN: f64 = 0.72;
+const NOSE: ([f64; 3], [f64; 3]) = ([0.0, -0.84, -0.05], [0.07, 0.12, 0.16]);
+const JAW: ([f64; 3], [f64; 3]) = ([0.0, 0.05, -0.62], [0.55, 0.62, 0.3]);
+const NECK: ([f64; 3], [f64; 3], f64) = ([0.0, 0.25, -1.2], [0.0, 0.25, -0.5], 0.28);
+/// Skull shell: the head ellipsoid scaled by these (outer, inner).
+const SKULL: (f64, f64) = (0.95, 0.87);
+const ORBIT: ([f64; 3], [f64; 3]) = ([0.28, -0.7, 0.02], [0.15, 0.2, 0.13]);
+const NASAL: ([f64; 3], [f64; 3]) = ([0.0, -0.75, -0.2], [0.07, 0.2, 0.11]);
+/// Face bones (for the patient's left; mirrored in x for the right): maxilla, zygomatic arch, mandible, each a
+/// chain of capsules of the given radius.
+const FACE_BONE_R: f64 = 0.045;
+const MAXILLA: [[f64; 3]; 3] = [
+    [0.0, -0.64, -0.42],
+    [0.22, -0.56, -0.4],
+    [0.34, -0.3, -0.38],
+];
+const ZYGOMA: [[f64; 3]; 3] = [
+    [0.36, -0.6, -0.12],
+    [0.6, -0.35, -0.14],
+    [0.64, -0.05, -0.16],
+];
+const ZYGOMA_R: f64 = 0.035;
+const MANDIBLE: [[f64; 3]; 4] = [
+    [0.0, -0.62, -0.66],
+    [0.25, -0.5, -0.62],
+    [0.4, -0.15, -0.58],
+    [0.44, -0.05, -0.3],
+];
+const SPINE: ([f64; 3], [f64; 3], f64) = ([0.0, 0.33, -1.2], [0.0, 0.3, -0.35], 0.09);
+const BRAIN: ([f64; 3], f64) = ([0.0, 0.0, 0.02], 0.85);
+const VENTRICLE: ([f64; 3], [f64; 3]) = ([0.1, 0.0, 0.15], [0.06, 0.28, 0.12]);
+const EYE: ([f64; 3], [f64; 3]) = ([0.28, -0.68, 0.02], [0.11, 0.11, 0.11]);
+/// Vessel radius; the ring (circle of Willis) about `RING_C` of radius `RING_R` in the axial plane.
+const VESSEL_R: f64 = 0.018;
+const RING_C: [f64; 3] = [0.0, 0.02, -0.25];
+const RING_R: f64 = 0.14;
+/// Capsules of the arteries: ends and radius as a fraction of `VESSEL_R`.
+const ARTERIES: [([f64; 3], [f64; 3], f64); 5] = [
+    ([0.2, 0.05, -1.2], [0.14, 0.02, -0.25], 1.0),
+    ([-0.2, 0.05, -1.2], [-0.14, 0.02, -0.25], 1.0),
+    ([0.14, 0.02, -0.25], [0.5, 0.05, 0.0], 0.8),
+    ([-0.14, 0.02, -0.25], [-0.5, 0.05, 0.0], 0.8),
+    ([0.0, -0.12, -0.25], [0.0, -0.3, 0.45], 0.7),
+];
+
+/// The shapes [`hu_at_masked`] paints, in order; bit `g` of a mask enables group `g`.
+const GROUPS: usize = 13;
+const G_SCALP: u32 = 0;
+const G_NOSE: u32 = 1;
+const G_JAW: u32 = 2;
+const G_NECK: u32 = 3;
+const G_SKULL: u32 = 4;
+const G_FACE: u32 = 5;
+const G_SPINE: u32 = 6;
+const G_BRAIN: u32 = 7;
+const G_VENT_L: u32 = 8;
+const G_VENT_R: u32 = 9;
+const G_EYE_L: u32 = 10;
+const G_EYE_R: u32 = 11;
+const G_VESSELS: u32 = 12;
+/// Every group.
+const ALL_GROUPS: u32 = (1 << GROUPS) - 1;
+
+/// `c` mirrored to the patient's right when `sx` is −1.
+fn mirror(c: [f64; 3], sx: f64) -> [f64; 3] {
+    [c[0] * sx, c[1], c[2]]
+}
+
 /// The phantom's value in HU at normalized position `p ∈ [-1, 1]³`; `h` is one voxel in normalized units.
 pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
+    hu_at_masked(p, h, seed, ALL_GROUPS)
+}
+
+/// [`hu_at`] painting only the groups in `mask`. Equal to `hu_at` (bit for bit) whenever every group left out
+/// covers nothing at `p`, which holds outside the group's box in [`group_boxes`].
+fn hu_at_masked(p: [f64; 3], h: f64, seed: u64, mask: u32) -> f64 {
     // Coverage of a shape from its signed distance (normalized units), smoothed over ~2.5 voxels.
     let cover = |d: f64| (0.5 - d / (2.5 * h)).clamp(0.0, 1.0);
     let mut v = HU_AIR;
@@ -84,118 +161,100 @@ pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
             v += (hu - v) * s;
         }
     };
-    let head_c = [0.0, 0.0, 0.0];
-    let head_r = [0.72, 0.84, 0.86];
+    let on = |g: u32| mask >> g & 1 == 1;
     let scale = |r: [f64; 3], s: f64| [r[0] * s, r[1] * s, r[2] * s];
-    let rmin = 0.72;
     // Scalp and face.
-    paint(ellipsoid(p, head_c, head_r) * rmin, HU_SOFT);
-    paint(
-        ellipsoid(p, [0.0, -0.84, -0.05], [0.07, 0.12, 0.16]) * 0.07,
-        HU_SOFT,
-    ); // nose
-    paint(
-        ellipsoid(p, [0.0, 0.05, -0.62], [0.55, 0.62, 0.3]) * 0.3,
-        HU_SOFT,
-    ); // jaw and neck tissue
-    paint(
-        capsule(p, [0.0, 0.25, -1.2], [0.0, 0.25, -0.5], 0.28),
-        HU_SOFT,
-    ); // neck
-       // Skull: a shell above the skull base, with holes for the orbits and the nose.
-    let outer = ellipsoid(p, head_c, scale(head_r, 0.95)) * rmin;
-    let inner = ellipsoid(p, head_c, scale(head_r, 0.87)) * rmin;
-    let base = -0.34 - p[2];
-    let orbit_l = ellipsoid(p, [0.28, -0.7, 0.02], [0.15, 0.2, 0.13]) * 0.13;
-    let orbit_r = ellipsoid(p, [-0.28, -0.7, 0.02], [0.15, 0.2, 0.13]) * 0.13;
-    let nasal = ellipsoid(p, [0.0, -0.75, -0.2], [0.07, 0.2, 0.11]) * 0.07;
-    let skull = outer
-        .max(-inner)
-        .max(base)
-        .max(-orbit_l)
-        .max(-orbit_r)
-        .max(-nasal);
-    paint(
-        skull,
-        HU_BONE + 40.0 * (p[2] * 9.0).sin() * (p[0] * 7.0).cos(),
-    );
-    // Face bones: upper jaw (maxilla) arc, cheekbones (zygomatic arches), and the mandible (body and rami).
-    let bone_r = 0.045;
-    let mut face = f64::INFINITY;
-    let chain = |pts: &[[f64; 3]], r: f64| {
-        pts.windows(2)
-            .map(|w| capsule(p, w[0], w[1], r))
-            .fold(f64::INFINITY, f64::min)
-    };
-    for sx in [-1.0, 1.0] {
-        face = face.min(chain(
-            &[
-                [0.0, -0.64, -0.42],
-                [sx * 0.22, -0.56, -0.4],
-                [sx * 0.34, -0.3, -0.38],
-            ],
-            bone_r,
-        ));
-        face = face.min(chain(
-            &[
-                [sx * 0.36, -0.6, -0.12],
-                [sx * 0.6, -0.35, -0.14],
-                [sx * 0.64, -0.05, -0.16],
-            ],
-            0.035,
-        ));
-        face = face.min(chain(
-            &[
-                [0.0, -0.62, -0.66],
-                [sx * 0.25, -0.5, -0.62],
-                [sx * 0.4, -0.15, -0.58],
-                [sx * 0.44, -0.05, -0.3],
-            ],
-            bone_r,
-        ));
+    if on(G_SCALP) {
+        paint(ellipsoid(p, HEAD_C, HEAD_R) * RMIN, HU_SOFT);
     }
-    paint(face, HU_BONE);
+    if on(G_NOSE) {
+        paint(ellipsoid(p, NOSE.0, NOSE.1) * 0.07, HU_SOFT);
+    }
+    if on(G_JAW) {
+        // Jaw and neck tissue.
+        paint(ellipsoid(p, JAW.0, JAW.1) * 0.3, HU_SOFT);
+    }
+    if on(G_NECK) {
+        paint(capsule(p, NECK.0, NECK.1, NECK.2), HU_SOFT);
+    }
+    let base = -0.34 - p[2];
+    // Skull: a shell above the skull base, with holes for the orbits and the nose.
+    if on(G_SKULL) {
+        let outer = ellipsoid(p, HEAD_C, scale(HEAD_R, SKULL.0)) * RMIN;
+        let inner = ellipsoid(p, HEAD_C, scale(HEAD_R, SKULL.1)) * RMIN;
+        let orbit_l = ellipsoid(p, ORBIT.0, ORBIT.1) * 0.13;
+        let orbit_r = ellipsoid(p, mirror(ORBIT.0, -1.0), ORBIT.1) * 0.13;
+        let nasal = ellipsoid(p, NASAL.0, NASAL.1) * 0.07;
+        let skull = outer
+            .max(-inner)
+            .max(base)
+            .max(-orbit_l)
+            .max(-orbit_r)
+            .max(-nasal);
+        paint(
+            skull,
+            HU_BONE + 40.0 * (p[2] * 9.0).sin() * (p[0] * 7.0).cos(),
+        );
+    }
+    // Face bones: upper jaw (maxilla) arc, cheekbones (zygomatic arches), and the mandible (body and rami).
+    if on(G_FACE) {
+        let mut face = f64::INFINITY;
+        let chain = |pts: &[[f64; 3]], sx: f64, r: f64| {
+            pts.windows(2)
+                .map(|w| capsule(p, mirror(w[0], sx), mirror(w[1], sx), r))
+                .fold(f64::INFINITY, f64::min)
+        };
+        for sx in [-1.0, 1.0] {
+            face = face.min(chain(&MAXILLA, sx, FACE_BONE_R));
+            face = face.min(chain(&ZYGOMA, sx, ZYGOMA_R));
+            face = face.min(chain(&MANDIBLE, sx, FACE_BONE_R));
+        }
+        paint(face, HU_BONE);
+    }
     // Cervical spine.
-    paint(
-        capsule(p, [0.0, 0.33, -1.2], [0.0, 0.3, -0.35], 0.09),
-        800.0,
-    );
+    if on(G_SPINE) {
+        paint(capsule(p, SPINE.0, SPINE.1, SPINE.2), 800.0);
+    }
     // Brain with grey/white texture, ventricles.
-    let brain = ellipsoid(p, [0.0, 0.0, 0.02], scale(head_r, 0.85)) * rmin;
-    paint(
-        brain.max(base - 0.02),
-        30.0 + 8.0 * ((p[0] * 23.0).sin() * (p[1] * 19.0).sin() * (p[2] * 17.0).sin()),
-    );
-    paint(
-        ellipsoid(p, [0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06,
-        5.0,
-    );
-    paint(
-        ellipsoid(p, [-0.1, 0.0, 0.15], [0.06, 0.28, 0.12]) * 0.06,
-        5.0,
-    );
+    if on(G_BRAIN) {
+        let brain = ellipsoid(p, BRAIN.0, scale(HEAD_R, BRAIN.1)) * RMIN;
+        paint(
+            brain.max(base - 0.02),
+            30.0 + 8.0 * ((p[0] * 23.0).sin() * (p[1] * 19.0).sin() * (p[2] * 17.0).sin()),
+        );
+    }
+    if on(G_VENT_L) {
+        paint(ellipsoid(p, VENTRICLE.0, VENTRICLE.1) * 0.06, 5.0);
+    }
+    if on(G_VENT_R) {
+        paint(
+            ellipsoid(p, mirror(VENTRICLE.0, -1.0), VENTRICLE.1) * 0.06,
+            5.0,
+        );
+    }
     // Eyes.
-    paint(
-        ellipsoid(p, [0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11,
-        10.0,
-    );
-    paint(
-        ellipsoid(p, [-0.28, -0.68, 0.02], [0.11, 0.11, 0.11]) * 0.11,
-        10.0,
-    );
+    if on(G_EYE_L) {
+        paint(ellipsoid(p, EYE.0, EYE.1) * 0.11, 10.0);
+    }
+    if on(G_EYE_R) {
+        paint(ellipsoid(p, mirror(EYE.0, -1.0), EYE.1) * 0.11, 10.0);
+    }
     // Contrast-filled arteries: carotids rising to a ring (circle of Willis) and two middle cerebral arteries.
-    let r = 0.018;
-    let mut vessel = capsule(p, [0.2, 0.05, -1.2], [0.14, 0.02, -0.25], r);
-    vessel = vessel.min(capsule(p, [-0.2, 0.05, -1.2], [-0.14, 0.02, -0.25], r));
-    let ring = {
-        let rr = ((p[0] * p[0] + (p[1] - 0.02) * (p[1] - 0.02)).sqrt() - 0.14).abs();
-        (rr * rr + (p[2] + 0.25) * (p[2] + 0.25)).sqrt() - r
-    };
-    vessel = vessel.min(ring);
-    vessel = vessel.min(capsule(p, [0.14, 0.02, -0.25], [0.5, 0.05, 0.0], r * 0.8));
-    vessel = vessel.min(capsule(p, [-0.14, 0.02, -0.25], [-0.5, 0.05, 0.0], r * 0.8));
-    vessel = vessel.min(capsule(p, [0.0, -0.12, -0.25], [0.0, -0.3, 0.45], r * 0.7));
-    paint(vessel, HU_VESSEL);
+    if on(G_VESSELS) {
+        let r = VESSEL_R;
+        let mut vessel = capsule(p, ARTERIES[0].0, ARTERIES[0].1, r * ARTERIES[0].2);
+        vessel = vessel.min(capsule(p, ARTERIES[1].0, ARTERIES[1].1, r * ARTERIES[1].2));
+        let ring = {
+            let (dx, dy, dz) = (p[0] - RING_C[0], p[1] - RING_C[1], p[2] - RING_C[2]);
+            let rr = ((dx * dx + dy * dy).sqrt() - RING_R).abs();
+            (rr * rr + dz * dz).sqrt() - r
+        };
+        vessel = vessel.min(ring);
+        for a in &ARTERIES[2..] {
+            vessel = vessel.min(capsule(p, a.0, a.1, r * a.2));
+        }
+        paint(vessel, HU_VESSEL);
+    }
     // Deterministic acquisition noise, ±6 HU, where there is tissue.
     if v > -900.0 {
         let mut x = seed
@@ -208,6 +267,74 @@ pub fn hu_at(p: [f64; 3], h: f64, seed: u64) -> f64 {
         v += ((x >> 40) as f64 / (1u64 << 24) as f64 - 0.5) * 12.0;
     }
     v
+}
+
+/// An axis-aligned box `[lo, hi]` per axis, normalized units.
+type Box3 = [[f64; 2]; 3];
+
+/// Per group, a box outside which the group covers nothing (its distance is at least the `1.25·h` where
+/// coverage reaches zero), for voxel size `h`. Each box is widened by a relative `1e-6` and an absolute
+/// `1e-9`, far more than the rounding of the distances.
+fn group_boxes(h: f64) -> [Box3; GROUPS] {
+    let t = 1.25 * h;
+    let widen =
+        |b: Box3| b.map(|[lo, hi]| [lo - 1e-6 * lo.abs() - 1e-9, hi + 1e-6 * hi.abs() + 1e-9]);
+    // `ellipsoid(p, c, r) * s < t` needs `|q| < 1 + t/s`, so `|p_i − c_i| < r_i·(1 + t/s)`.
+    let ell = |c: [f64; 3], r: [f64; 3], s: f64| -> Box3 {
+        std::array::from_fn(|i| {
+            let e = r[i] * (1.0 + t / s);
+            [c[i] - e, c[i] + e]
+        })
+    };
+    // `capsule(p, a, b, r) < t` needs `p` within `r + t` of the segment.
+    let cap = |a: [f64; 3], b: [f64; 3], r: f64| -> Box3 {
+        std::array::from_fn(|i| [a[i].min(b[i]) - r - t, a[i].max(b[i]) + r + t])
+    };
+    let union = |a: Box3, b: Box3| -> Box3 {
+        std::array::from_fn(|i| [a[i][0].min(b[i][0]), a[i][1].max(b[i][1])])
+    };
+    let scale = |r: [f64; 3], s: f64| [r[0] * s, r[1] * s, r[2] * s];
+    let empty: Box3 = [[f64::INFINITY, f64::NEG_INFINITY]; 3];
+    let mut face = empty;
+    for sx in [-1.0, 1.0] {
+        for (pts, r) in [
+            (&MAXILLA[..], FACE_BONE_R),
+            (&ZYGOMA[..], ZYGOMA_R),
+            (&MANDIBLE[..], FACE_BONE_R),
+        ] {
+            for w in pts.windows(2) {
+                face = union(face, cap(mirror(w[0], sx), mirror(w[1], sx), r));
+            }
+        }
+    }
+    // The ring: within `VESSEL_R + t` of a circle of radius `RING_R` in the plane z = RING_C.z.
+    let e = RING_R + VESSEL_R + t;
+    let mut vessels: Box3 = [
+        [RING_C[0] - e, RING_C[0] + e],
+        [RING_C[1] - e, RING_C[1] + e],
+        [RING_C[2] - VESSEL_R - t, RING_C[2] + VESSEL_R + t],
+    ];
+    for a in &ARTERIES {
+        vessels = union(vessels, cap(a.0, a.1, VESSEL_R * a.2));
+    }
+    [
+        ell(HEAD_C, HEAD_R, RMIN),
+        ell(NOSE.0, NOSE.1, 0.07),
+        ell(JAW.0, JAW.1, 0.3),
+        cap(NECK.0, NECK.1, NECK.2),
+        // The skull's distance is at least the outer ellipsoid's.
+        ell(HEAD_C, scale(HEAD_R, SKULL.0), RMIN),
+        face,
+        cap(SPINE.0, SPINE.1, SPINE.2),
+        // The brain's distance is at least its ellipsoid's.
+        ell(BRAIN.0, scale(HEAD_R, BRAIN.1), RMIN),
+        ell(VENTRICLE.0, VENTRICLE.1, 0.06),
+        ell(mirror(VENTRICLE.0, -1.0), VENTRICLE.1, 0.06),
+        ell(EYE.0, EYE.1, 0.11),
+        ell(mirror(EYE.0, -1.0), EYE.1, 0.11),
+        vessels,
+    ]
+    .map(widen)
 }
 
 /// Stored values are `HU + 1024`, clamped to 12 bits.
@@ -240,14 +367,32 @@ pub fn generate(
     let done = AtomicU64::new(0);
     let h = 2.0 / (dims.iter().copied().max().unwrap_or(2) as f64 - 1.0).max(1.0);
     let norm = |i: usize, n: usize| 2.0 * i as f64 / (n as f64 - 1.0).max(1.0) - 1.0;
+    let stored = |hu: f64| (hu - ENCODING.intercept).round().clamp(0.0, 4095.0) as u16;
+    let air = stored(HU_AIR);
+    let boxes = group_boxes(h);
     b.fill_slices::<(), _>(|w| {
         let pz = norm(w.z, dims[2]);
         for y in 0..dims[1] {
             let py = norm(y, dims[1]);
+            // The groups whose boxes the row crosses, with their x ranges: only they are painted.
+            let row: Vec<(u32, [f64; 2])> = (0..GROUPS as u32)
+                .filter(|&g| {
+                    let b = &boxes[g as usize];
+                    (b[1][0]..=b[1][1]).contains(&py) && (b[2][0]..=b[2][1]).contains(&pz)
+                })
+                .map(|g| (g, boxes[g as usize][0]))
+                .collect();
             for x in 0..dims[0] {
-                let hu = hu_at([norm(x, dims[0]), py, pz], h, 0x5eed);
-                w.values[y * dims[0] + x] =
-                    (hu - ENCODING.intercept).round().clamp(0.0, 4095.0) as u16;
+                let px = norm(x, dims[0]);
+                let mask = row
+                    .iter()
+                    .filter(|(_, r)| (r[0]..=r[1]).contains(&px))
+                    .fold(0, |m, (g, _)| m | 1 << g);
+                w.values[y * dims[0] + x] = if mask == 0 {
+                    air
+                } else {
+                    stored(hu_at_masked([px, py, pz], h, 0x5eed, mask))
+                };
             }
         }
         progress(done.fetch_add(1, Ordering::Relaxed) + 1, dims[2] as u64);
@@ -292,6 +437,35 @@ mod tests {
         );
         assert!(parse_demo_dims("demo:0x1x1").is_err());
         assert!(parse_demo_dims("demo:12x12").is_err());
+    }
+
+    /// Painting only the groups whose boxes hold a point gives exactly the value of painting all of them, on
+    /// a fine grid, at several voxel sizes.
+    #[test]
+    fn group_boxes_leave_values_unchanged() {
+        for n in [64usize, 200, 1100] {
+            let h = 2.0 / (n as f64 - 1.0);
+            let boxes = group_boxes(h);
+            let mut rnd = brickcast_testing::uniform_rng(n as u64);
+            let mut culled = 0;
+            for _ in 0..100_000 {
+                let p = [0, 1, 2].map(|_| rnd() * 2.0 - 1.0);
+                let mask = (0..GROUPS as u32)
+                    .filter(|&g| {
+                        (0..3).all(|i| {
+                            (boxes[g as usize][i][0]..=boxes[g as usize][i][1]).contains(&p[i])
+                        })
+                    })
+                    .fold(0, |m, g| m | 1 << g);
+                culled += (mask != ALL_GROUPS) as usize;
+                assert_eq!(
+                    hu_at_masked(p, h, 9, mask).to_bits(),
+                    hu_at(p, h, 9).to_bits(),
+                    "{p:?} (mask {mask:#b})"
+                );
+            }
+            assert!(culled > 50_000, "the boxes cull little: {culled}");
+        }
     }
 
     #[test]

@@ -72,7 +72,7 @@ const FIX_ONE: f64 = (1u64 << FIX_SHIFT) as f64;
 /// from there on every `f64` is an integer already.
 #[inline(always)]
 pub(crate) fn round_i64(x: f64) -> i64 {
-    if !(x.abs() < (1u64 << 52) as f64) {
+    if x.is_nan() || x.abs() >= (1u64 << 52) as f64 {
         return x as i64;
     }
     let t = x as i64;
@@ -89,7 +89,7 @@ pub(crate) fn round_i64(x: f64) -> i64 {
 /// `x.floor()` inline (see [`round_i64`]; from `2^23` on, for zeros, infinities and NaN, `x` is its own floor).
 #[inline(always)]
 pub(crate) fn floor_f32(x: f32) -> f32 {
-    if !(x.abs() < (1u32 << 23) as f32) || x == 0.0 {
+    if x.is_nan() || x.abs() >= (1u32 << 23) as f32 || x == 0.0 {
         return x;
     }
     let t = x as i32 as f32;

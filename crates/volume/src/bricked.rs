@@ -132,6 +132,27 @@ impl BrickedVolumeBuilder {
         self.dims
     }
 
+    /// Bricks per axis.
+    pub fn brick_counts(&self) -> [usize; 3] {
+        self.brick_counts
+    }
+
+    /// The storage of the brick at brick coordinates `b` (`x + 32·y + 1024·z` within it), initially zero; `None`
+    /// outside the volume. For writers that produce a brick at a time or only some bricks: the storage is
+    /// allocated zeroed and lazily, so bricks never written cost no memory until they are read.
+    ///
+    /// The caller keeps [`BrickedVolume`]'s invariant at the far faces: padding voxels of a brick that sticks
+    /// out of the volume must hold the nearest in-volume voxel (`finish` replicates only the z padding, from
+    /// the last slice).
+    pub fn brick_mut(&mut self, b: [usize; 3]) -> Option<&mut [u16]> {
+        let c = self.brick_counts;
+        if (0..3).any(|i| b[i] >= c[i]) {
+            return None;
+        }
+        let i = (b[2] * c[1] + b[1]) * c[0] + b[0];
+        Some(&mut self.data[i * BRICK_VOXELS..(i + 1) * BRICK_VOXELS])
+    }
+
     /// Fills every slice by calling `fill` once per slice, in parallel over layers of 32 slices. The first
     /// error stops the fill and is returned.
     pub fn fill_slices<E, F>(&mut self, fill: F) -> Result<(), E>
@@ -261,6 +282,22 @@ mod tests {
         })
         .unwrap();
         b.finish()
+    }
+
+    /// A brick written through `brick_mut` reads back voxel by voxel; bricks outside the volume are `None`.
+    #[test]
+    fn brick_mut_writes_one_brick() {
+        let mut b = BrickedVolumeBuilder::new([64, 64, 64], u64::MAX).unwrap();
+        assert_eq!(b.brick_counts(), [2, 2, 2]);
+        assert!(b.brick_mut([2, 0, 0]).is_none());
+        assert!(b.brick_mut([0, 0, 2]).is_none());
+        for (i, v) in b.brick_mut([1, 0, 1]).unwrap().iter_mut().enumerate() {
+            *v = i as u16;
+        }
+        let v = b.finish();
+        assert_eq!(v.voxel([32 + 5, 7, 32 + 9]), (5 + 32 * 7 + 1024 * 9) as u16);
+        assert_eq!(v.voxel([5, 7, 9]), 0);
+        assert_eq!(v.stored_range(), (0, (BRICK_VOXELS - 1) as u16));
     }
 
     #[test]
