@@ -85,6 +85,8 @@ struct Out {
     tf: String,
     size: [u32; 2],
     step: f32,
+    /// Frames per measurement, each at its own azimuth.
+    frames: usize,
     isa: IsaOut,
     volume: VolumeOut,
     accel: AccelOut,
@@ -168,7 +170,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let base = a.view.request()?;
     let tf = base.tf.resolve()?;
     if a.frames == Some(0) {
-        anyhow::bail!("--frames 0: at least one frame is needed");
+        crate::usage!("--frames 0: at least one frame is needed");
     }
     let frames = a.frames.unwrap_or(if a.quick { 3 } else { 5 });
     let log = |s: String| {
@@ -196,6 +198,9 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let t = Instant::now();
     let (vol, _) = a.input.load()?;
     let load_s = t.elapsed().as_secs_f64();
+    if let Some(w) = brickcast_render::tf::transparency_warning(&tf, &vol) {
+        eprintln!("brickcast: warning: {w}");
+    }
     let t = Instant::now();
     let r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
@@ -402,6 +407,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
         tf: tf.name.clone(),
         size: [w, h],
         step: base.step,
+        frames,
         isa: isa_out,
         volume: VolumeOut {
             dims: vol.dims(),
@@ -448,7 +454,7 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
         counters,
     };
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         print_tables(&out);
     }
@@ -456,36 +462,40 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
 }
 
 fn print_tables(o: &Out) {
-    println!(
+    outln!(
         "## {} — {}x{} px, step {}, TF {}",
-        o.input, o.size[0], o.size[1], o.step, o.tf
+        o.input,
+        o.size[0],
+        o.size[1],
+        o.step,
+        o.tf
     );
-    println!();
-    println!(
+    outln!();
+    outln!(
         "Instruction sets (median frame seconds, min–max; `auto` selects {}):",
         o.isa.selected.name()
     );
-    println!();
-    println!("| scalar | avx2 | avx512 | selected vs scalar |");
-    println!("|---|---|---|---|");
+    outln!();
+    outln!("| scalar | avx2 | avx512 | selected vs scalar |");
+    outln!("|---|---|---|---|");
     let isa = |r: &Option<IsaResult>| {
         r.as_ref()
             .map(|r| format!("{:.3} ({:.3}–{:.3})", r.median_s, r.min_s, r.max_s))
             .unwrap_or_else(|| "– (not on this CPU)".into())
     };
-    println!(
+    outln!(
         "| {} | {} | {} | {:.2}x |",
         isa(&o.isa.scalar),
         isa(&o.isa.avx2),
         isa(&o.isa.avx512),
         o.isa.speedup_selected_vs_scalar
     );
-    println!();
-    println!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | read s | load/read | pre-processing s | classification ms |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    outln!();
+    outln!("| volume | bricked bytes | accel bytes | accel % (of bricked / of voxels) | load s | read s | load/read | pre-processing s | classification ms |");
+    outln!("|---|---|---|---|---|---|---|---|---|");
     let opt = |v: Option<f64>| v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "–".into());
     let d = o.volume.dims;
-    println!(
+    outln!(
         "| {}x{}x{} | {} | {} | {:.2} / {:.2} | {:.3} | {} | {} | {:.3} | {:.1} |",
         d[0],
         d[1],
@@ -501,23 +511,26 @@ fn print_tables(o: &Out) {
         o.classify_s * 1e3
     );
     if let (Some(l), Some(r)) = (o.cold_load_s, o.cold_read_s) {
-        println!();
-        println!(
+        outln!();
+        outln!(
             "Cold page cache: load {l:.3} s, read {r:.3} s, load/read {:.2}",
             l / r
         );
     }
-    println!();
-    println!("Figure 10 (median frame seconds, min–max):");
-    println!();
-    println!("Frames at 5 azimuths, variants alternating; `all` warm = the CIC as the rotation left it; cold = first frame");
-    println!("after a TF change; same view = the cold frame's view rendered again.");
-    println!();
-    println!("| none | bricks (TBR) | octree (TBR+OPR) | all (TBR+OPR+CIC) | all, CIC cold | all, same view again | all vs none |");
-    println!("|---|---|---|---|---|---|---|");
+    outln!();
+    outln!("Figure 10 (median frame seconds, min–max):");
+    outln!();
+    outln!(
+        "Frames at {} azimuths, variants alternating; `all` warm = the CIC as the rotation left it; cold = first frame",
+        o.frames
+    );
+    outln!("after a TF change; same view = the cold frame's view rendered again.");
+    outln!();
+    outln!("| none | bricks (TBR) | octree (TBR+OPR) | all (TBR+OPR+CIC) | all, CIC cold | all, same view again | all vs none |");
+    outln!("|---|---|---|---|---|---|---|");
     let s = &o.skip;
     let f = |r: &SkipResult| format!("{:.3} ({:.3}–{:.3})", r.median_s, r.min_s, r.max_s);
-    println!(
+    outln!(
         "| {} | {} | {} | {:.3} ({:.3}–{:.3}) | {:.3} | {:.3} | {:.2}x |",
         f(&s.none),
         f(&s.bricks),
@@ -529,24 +542,32 @@ fn print_tables(o: &Out) {
         s.all.same_view_s,
         s.speedup_all_vs_none
     );
-    println!();
-    println!("Figure 8 (gradient cache, median frame seconds):");
-    println!();
-    println!("| zoom | step | none | per cell | per brick | brick vs none |");
-    println!("|---|---|---|---|---|---|");
+    outln!();
+    outln!("Figure 8 (gradient cache, median frame seconds):");
+    outln!();
+    outln!("| zoom | step | none | per cell | per brick | brick vs none |");
+    outln!("|---|---|---|---|---|---|");
     for r in &o.gradient_cache {
-        println!(
+        outln!(
             "| {} | {} | {:.3} | {:.3} | {:.3} | {:.2}x |",
-            r.zoom, r.step, r.none_s, r.cell_s, r.brick_s, r.speedup_brick_vs_none
+            r.zoom,
+            r.step,
+            r.none_s,
+            r.cell_s,
+            r.brick_s,
+            r.speedup_brick_vs_none
         );
     }
-    println!();
-    println!(
+    outln!();
+    outln!(
         "Threads: 1 → {:.3} s, {} → {:.3} s: {:.2}x",
-        o.threads.one_s, o.threads.count, o.threads.all_s, o.threads.speedup
+        o.threads.one_s,
+        o.threads.count,
+        o.threads.all_s,
+        o.threads.speedup
     );
-    println!();
-    println!(
+    outln!();
+    outln!(
         "Counters (one warm frame, everything on): {}",
         serde_json::to_string(&o.counters).unwrap_or_default()
     );

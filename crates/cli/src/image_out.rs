@@ -44,8 +44,7 @@ pub(crate) fn write(path: &Path, img: &Image) -> Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     match format {
         Format::Png => {
-            let mut enc =
-                png::Encoder::new(BufWriter::new(f), img.width as u32, img.height as u32);
+            let mut enc = png::Encoder::new(BufWriter::new(f), img.width as u32, img.height as u32);
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
             let mut w = enc

@@ -1,6 +1,6 @@
 //! The INPUT argument and reader options shared by every command, and `info`'s report.
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use brickcast_accel::AccelBytes;
 use brickcast_formats::{LoadReport, RawSpec, ReadOptions, SampleType};
 use brickcast_volume::Volume;
@@ -67,7 +67,7 @@ impl InputArgs {
         let raw = match self.raw_dims {
             Some(dims) => {
                 let Some(sample) = SampleType::parse(&self.raw_type) else {
-                    bail!(
+                    crate::usage!(
                         "--raw-type `{}` is not one of u8, i8, u16, i16, u32, i32, f32, f64",
                         self.raw_type
                     )
@@ -75,7 +75,7 @@ impl InputArgs {
                 let big_endian = match self.raw_endian.as_str() {
                     "little" => false,
                     "big" => true,
-                    o => bail!("--raw-endian `{o}` is neither little nor big"),
+                    o => crate::usage!("--raw-endian `{o}` is neither little nor big"),
                 };
                 Some(RawSpec {
                     dims,
@@ -91,6 +91,7 @@ impl InputArgs {
             raw,
             spacing: self.spacing,
             limit_bytes: self.max_mib.saturating_mul(1 << 20),
+            data_root: None,
         })
     }
 
@@ -121,7 +122,11 @@ impl InputArgs {
         if let Some(b) = bar {
             b.finish_and_clear();
         }
-        Ok(r?)
+        let (vol, report) = r?;
+        for w in &report.warnings {
+            eprintln!("brickcast: warning: {w}");
+        }
+        Ok((vol, report))
     }
 }
 
@@ -186,6 +191,7 @@ pub(crate) struct InfoOut {
     pub files_skipped: usize,
     pub skipped: Vec<(String, String)>,
     pub notes: Vec<String>,
+    pub warnings: Vec<String>,
     pub load_s: f64,
     /// Peak resident memory of the process right after loading, bytes.
     pub load_peak_rss_bytes: Option<u64>,
@@ -236,6 +242,7 @@ pub(crate) fn describe(
             .map(|(p, w)| (p.display().to_string(), w.clone()))
             .collect(),
         notes: r.notes.clone(),
+        warnings: r.warnings.clone(),
         load_s,
         load_peak_rss_bytes: None,
         peak_rss_bytes: None,
@@ -252,33 +259,42 @@ pub(crate) fn describe(
 }
 
 pub(crate) fn print_info(o: &InfoOut) {
-    println!("format          {}", o.format);
+    outln!("format          {}", o.format);
     if let Some(m) = &o.modality {
-        println!("modality        {m}");
+        outln!("modality        {m}");
     }
     if let Some(d) = &o.description {
-        println!("description     {d}");
+        outln!("description     {d}");
     }
-    println!(
+    outln!(
         "dimensions      {} x {} x {} voxels",
-        o.dims[0], o.dims[1], o.dims[2]
+        o.dims[0],
+        o.dims[1],
+        o.dims[2]
     );
-    println!(
+    outln!(
         "spacing         {:.6} x {:.6} x {:.6} mm",
-        o.spacing[0], o.spacing[1], o.spacing[2]
+        o.spacing[0],
+        o.spacing[1],
+        o.spacing[2]
     );
-    println!("world_from_voxel (patient LPS, mm):");
+    outln!("world_from_voxel (patient LPS, mm):");
     for row in &o.world_from_voxel[..3] {
-        println!(
+        outln!(
             "                [{:>11.6} {:>11.6} {:>11.6} {:>12.6}]",
-            row[0], row[1], row[2], row[3]
+            row[0],
+            row[1],
+            row[2],
+            row[3]
         );
     }
-    println!(
+    outln!(
         "data type       {} (rescale: value = raw * {} + {})",
-        o.dtype, o.rescale[0], o.rescale[1]
+        o.dtype,
+        o.rescale[0],
+        o.rescale[1]
     );
-    println!(
+    outln!(
         "value range     {} .. {} (data units{})",
         o.value_range[0],
         o.value_range[1],
@@ -288,61 +304,79 @@ pub(crate) fn print_info(o: &InfoOut) {
             ""
         }
     );
-    println!(
+    outln!(
         "stored as       u16 {} .. {}, value = stored * {} + {}",
-        o.stored_range[0], o.stored_range[1], o.encoding[0], o.encoding[1]
+        o.stored_range[0],
+        o.stored_range[1],
+        o.encoding[0],
+        o.encoding[1]
     );
     if !o.series.is_empty() {
-        println!("series          {} found:", o.series.len());
+        outln!("series          {} found:", o.series.len());
         for (i, s) in o.series.iter().enumerate() {
             let mark = if Some(i) == o.chosen_series { "*" } else { " " };
-            println!(
+            outln!(
                 "              {mark} [{i}] {} slices {}x{} {:?} {}",
-                s.slices, s.size[0], s.size[1], s.description, s.uid
+                s.slices,
+                s.size[0],
+                s.size[1],
+                s.description,
+                s.uid
             );
         }
     }
-    println!(
+    outln!(
         "files           {} read, {} skipped",
-        o.files_read, o.files_skipped
+        o.files_read,
+        o.files_skipped
     );
     for (p, why) in o.skipped.iter().take(20) {
-        println!("                skipped {p}: {why}");
+        outln!("                skipped {p}: {why}");
     }
     if o.skipped.len() > 20 {
-        println!("                ... and {} more", o.skipped.len() - 20);
+        outln!("                ... and {} more", o.skipped.len() - 20);
     }
     for n in &o.notes {
-        println!("note            {n}");
+        outln!("note            {n}");
     }
-    println!("load time       {:.3} s", o.load_s);
+    for w in &o.warnings {
+        outln!("warning         {w}");
+    }
+    outln!("load time       {:.3} s", o.load_s);
     if let Some(p) = o.load_peak_rss_bytes {
-        println!(
+        outln!(
             "load memory     peak resident {} bytes = {:.2}x the bricked volume",
             p,
             p as f64 / o.storage_bytes as f64
         );
     }
     if let Some(p) = o.peak_rss_bytes {
-        println!(
+        outln!(
             "peak memory     {} bytes = {:.2}x the voxels' bytes, acceleration structures included",
             p,
             p as f64 / o.voxel_bytes as f64
         );
     }
-    println!(
+    outln!(
         "bricks          {} x {} x {} = {} bricks of 32^3",
-        o.bricks[0], o.bricks[1], o.bricks[2], o.brick_count
+        o.bricks[0],
+        o.bricks[1],
+        o.bricks[2],
+        o.brick_count
     );
-    println!(
+    outln!(
         "volume bytes    {} voxels, {} bricked storage (padding included)",
-        o.voxel_bytes, o.storage_bytes
+        o.voxel_bytes,
+        o.storage_bytes
     );
     let a = &o.accel;
-    println!("acceleration    {} bytes = {:.2}% of the bricked volume (every brick visible, the worst case)", o.accel_bytes, o.accel_percent);
-    println!(
+    outln!("acceleration    {} bytes = {:.2}% of the bricked volume (every brick visible, the worst case)", o.accel_bytes, o.accel_percent);
+    outln!(
         "                QBH {}, min-max octree {}, classification {}, CIC {}",
-        a.qbh, a.minmax_octree, a.classification, a.cic
+        a.qbh,
+        a.minmax_octree,
+        a.classification,
+        a.cic
     );
-    println!("pre-processing  {:.3} s", o.preprocess_s);
+    outln!("pre-processing  {:.3} s", o.preprocess_s);
 }

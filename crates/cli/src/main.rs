@@ -1,11 +1,22 @@
 //! `brickcast`: a thin command line over the brickcast libraries.
 #![deny(unsafe_code)]
 
-mod bench;
-mod input;
-mod png_out;
+/// `println!` that ends the program quietly when stdout is closed (`brickcast info X | head -1`), as Unix
+/// tools do, instead of panicking on the broken pipe.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
+            $crate::stdout_failed(e);
+        }
+    }};
+}
 
-use anyhow::{bail, Context, Result};
+mod bench;
+mod image_out;
+mod input;
+
+use anyhow::{Context, Result};
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
     Camera, GradientCache, GradientFilter, Isa, RenderRequest, Renderer, Skip, TfSpec,
@@ -26,7 +37,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render a scan to a PNG.
+    /// Render a scan to a PNG or JPEG image.
     Render(RenderArgs),
     /// Describe a scan: format, geometry, values, bricks and acceleration memory.
     Info(InfoArgs),
@@ -68,6 +79,10 @@ struct ViewCmd {
     /// Folder whose scans the page may open (nothing outside it is readable).
     #[arg(long)]
     root: Option<PathBuf>,
+    /// A DNS name the viewer is reached under besides IP addresses and `localhost` (repeatable); the page must
+    /// come from the same name and port.
+    #[arg(long = "allow-host", value_name = "NAME")]
+    allow_hosts: Vec<String>,
 }
 
 #[derive(Args, Clone)]
@@ -118,7 +133,7 @@ pub(crate) struct ViewArgs {
 struct RenderArgs {
     #[command(flatten)]
     input: input::InputArgs,
-    /// Output PNG.
+    /// Output image: .png, or .jpg/.jpeg.
     #[arg(short, long)]
     output: PathBuf,
     #[command(flatten)]
@@ -174,7 +189,7 @@ impl ViewArgs {
         }
         let path = PathBuf::from(&self.tf);
         if !path.exists() {
-            bail!(
+            crate::usage!(
                 "`{}` is neither a preset ({}) nor a file",
                 self.tf,
                 brickcast_render::tf::PRESETS.join(", ")
@@ -225,11 +240,16 @@ fn render(a: RenderArgs) -> Result<()> {
         ..a.view.request()?
     };
     req.validate()?;
+    // Refused before the scan is loaded: an output name whose extension names no image format we write.
+    image_out::format_of(&a.output)?;
     let t_setup = std::time::Instant::now();
     let (vol, _) = a.input.load()?;
     let load_s = t_setup.elapsed().as_secs_f64();
     let r = Renderer::new(&vol);
     let tf = req.tf.resolve()?;
+    if let Some(w) = brickcast_render::tf::transparency_warning(&tf, &vol) {
+        eprintln!("brickcast: warning: {w}");
+    }
     r.prepare(&tf, req.classification, req.step)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
     if !a.azimuths.is_empty() || a.json {
@@ -249,7 +269,7 @@ fn render(a: RenderArgs) -> Result<()> {
             } else {
                 numbered(&a.output, i)
             };
-            png_out::write(&path, &frame.image)?;
+            image_out::write(&path, &frame.image)?;
             frames.push(serde_json::json!({
                 "azimuth": az, "file": path, "frame_s": frame_s,
                 "prerender_s": frame.counters.prerender_s, "render_s": frame.counters.render_s,
@@ -261,12 +281,12 @@ fn render(a: RenderArgs) -> Result<()> {
             "request": req, "frames": frames, "peak_rss_bytes": input::peak_rss_bytes(),
         });
         if a.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
+            outln!("{}", serde_json::to_string_pretty(&report)?);
         }
         return Ok(());
     }
     let frame = r.render(&req)?;
-    png_out::write(&a.output, &frame.image)?;
+    image_out::write(&a.output, &frame.image)?;
     if std::env::var_os("BRICKCAST_COUNTERS").is_some() {
         eprintln!("{:#?}", frame.counters);
     }
@@ -325,7 +345,7 @@ fn info(a: InfoArgs) -> Result<()> {
         .peak_rss_bytes
         .map(|p| p as f64 / out.voxel_bytes as f64);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         input::print_info(&out);
     }
@@ -367,15 +387,31 @@ fn view(a: ViewCmd) -> Result<()> {
         parts[parts.len().saturating_sub(2)..].join("/")
     };
     let loaded = brickcast_viewer::Loaded::new(vol, &report, &name);
-    let state = brickcast_viewer::AppState::new(loaded, root, a.input.options()?);
+    let hosts = a
+        .allow_hosts
+        .iter()
+        .fold(brickcast_viewer::hosts::Hosts::loopback(), |h, n| {
+            h.allow(n)
+        });
+    let state = brickcast_viewer::AppState::with_hosts(loaded, root, a.input.options()?, hosts);
     let addr = std::net::SocketAddr::new(a.host, a.port);
     brickcast_viewer::run_blocking(addr, state, |bound| {
         if !bound.ip().is_loopback() {
             eprintln!("brickcast: warning: listening on {bound}, reachable from other machines");
         }
-        println!("brickcast viewer: http://{bound}/  (Ctrl-C to stop)");
+        outln!("brickcast viewer: http://{bound}/  (Ctrl-C to stop)");
     })
     .with_context(|| format!("serving on {addr}"))
+}
+
+/// Ends the program after a failed write to stdout: quietly (exit 0) when the reader went away, as `head`
+/// makes it; with an error (exit 1) otherwise.
+pub(crate) fn stdout_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("brickcast: error: writing to stdout: {e}");
+    std::process::exit(1);
 }
 
 fn main() -> ExitCode {
@@ -397,21 +433,55 @@ fn main() -> ExitCode {
                 isa: Isa::Auto,
                 threads: None,
             };
-            v.transfer_function().map(|tf| println!("{}", tf.to_json()))
+            v.transfer_function().map(|tf| outln!("{}", tf.to_json()))
         }
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("brickcast: error: {e:#}");
-            // 2: the input could not be read; 1: anything else.
-            if e.chain()
-                .any(|c| c.downcast_ref::<brickcast_formats::FormatError>().is_some())
-            {
-                ExitCode::from(2)
-            } else {
-                ExitCode::from(1)
-            }
+            ExitCode::from(exit_code(&e))
         }
     }
 }
+
+/// The exit code of a failed command (README, "Exit codes"): 3 the input could not be read; 2 the command line
+/// asks for something invalid (clap's own usage errors exit 2 as well); 1 anything else (rendering, writing).
+fn exit_code(e: &anyhow::Error) -> u8 {
+    use brickcast_render::{tf::TfError, RenderError, RequestError};
+    if e.chain()
+        .any(|c| c.downcast_ref::<brickcast_formats::FormatError>().is_some())
+    {
+        3
+    } else if e.chain().any(|c| {
+        c.is::<UsageError>()
+            || c.is::<RequestError>()
+            || c.is::<TfError>()
+            || matches!(
+                c.downcast_ref::<RenderError>(),
+                Some(RenderError::Request(_))
+            )
+    }) {
+        2
+    } else {
+        1
+    }
+}
+
+/// A command-line value that is refused (exit code 2).
+#[derive(Debug)]
+pub(crate) struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// `Err(UsageError)` with a formatted message.
+macro_rules! usage {
+    ($($t:tt)*) => { return Err($crate::UsageError(format!($($t)*)).into()) };
+}
+pub(crate) use usage;

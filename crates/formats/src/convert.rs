@@ -145,6 +145,47 @@ impl StoragePlan {
     }
 }
 
+/// The non-finite samples of a float volume (the value range is that of the finite ones).
+///
+/// # Invariants
+/// The rule, as `StoragePlan::store` applies it over the finite range `lo..=hi`: NaN and -inf are stored
+/// as `lo`, +inf as `hi`; a volume without a finite sample is stored as zeros (value 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct NonFinite {
+    /// NaN samples.
+    pub nan: u64,
+    /// +inf samples.
+    pub pos_inf: u64,
+    /// -inf samples.
+    pub neg_inf: u64,
+    /// Samples in all.
+    pub total: u64,
+}
+
+impl NonFinite {
+    /// The warning to give, if any sample was not finite.
+    pub fn warning(&self) -> Option<String> {
+        let n = self.nan + self.pos_inf + self.neg_inf;
+        if n == 0 {
+            return None;
+        }
+        let counts = format!(
+            "{n} of {} voxels are not finite ({} NaN, {} +inf, {} -inf)",
+            self.total, self.nan, self.pos_inf, self.neg_inf
+        );
+        Some(if n == self.total {
+            format!(
+                "{counts}: no voxel has a value, the volume is stored as zeros and renders blank"
+            )
+        } else {
+            format!(
+                "{counts}: the value range is that of the finite voxels; NaN and -inf are stored as its \
+                 minimum, +inf as its maximum"
+            )
+        })
+    }
+}
+
 /// Checks `dims` and the sample size against the data length and the limit; returns the byte count needed.
 pub(crate) fn checked_data_len(
     path: &Path,
@@ -180,7 +221,8 @@ pub(crate) fn checked_data_len(
 
 /// Builds a volume from a stream of x-fastest samples, slice by slice, holding one slice of the source at a
 /// time. `open` yields the stream positioned at the first voxel; it is called a second time when the sample
-/// type is wider than 16 bits, after a first pass that finds the value range for the storage plan.
+/// type is wider than 16 bits, after a first pass that finds the value range of the finite samples for the
+/// storage plan and counts the others ([`NonFinite`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn volume_from_stream<R: std::io::Read>(
     path: &Path,
@@ -192,8 +234,12 @@ pub(crate) fn volume_from_stream<R: std::io::Read>(
     spacing: [f64; 3],
     world_from_voxel: Mat4,
     opts: &ReadOptions,
-) -> Result<Volume, FormatError> {
+) -> Result<(Volume, NonFinite), FormatError> {
     let plane = dims[0] * dims[1];
+    let mut non_finite = NonFinite {
+        total: (plane * dims[2]) as u64,
+        ..Default::default()
+    };
     let slice_bytes = plane * sample.size();
     let mut buf = vec![0u8; slice_bytes];
     let truncated = |z: usize, e: std::io::Error| FormatError::Truncated {
@@ -215,9 +261,15 @@ pub(crate) fn volume_from_stream<R: std::io::Read>(
                 r.read_exact(&mut buf).map_err(|e| truncated(z, e))?;
                 for i in 0..plane {
                     let v = sample.get(&buf, i, big_endian);
-                    if !v.is_nan() {
+                    if v.is_finite() {
                         lo = lo.min(v);
                         hi = hi.max(v);
+                    } else if v.is_nan() {
+                        non_finite.nan += 1;
+                    } else if v > 0.0 {
+                        non_finite.pos_inf += 1;
+                    } else {
+                        non_finite.neg_inf += 1;
                     }
                 }
             }
@@ -273,13 +325,14 @@ pub(crate) fn volume_from_stream<R: std::io::Read>(
         Ok(())
     })?;
     let spacing = opts.spacing.unwrap_or(spacing);
-    Volume::new(
+    let vol = Volume::new(
         b.finish(),
         spacing,
         world_from_voxel,
         plan.encoding(rescale[0], rescale[1]),
     )
-    .map_err(|e| FormatError::volume(path, e))
+    .map_err(|e| FormatError::volume(path, e))?;
+    Ok((vol, non_finite))
 }
 
 /// `world_from_voxel` for axis-aligned LPS geometry with the given spacing and origin.

@@ -303,10 +303,33 @@ pub(crate) fn load(
     let (dir, wanted_file) = if input.is_dir() {
         (input.to_path_buf(), None)
     } else {
-        (
-            input.parent().unwrap_or(Path::new(".")).to_path_buf(),
-            Some(input.to_path_buf()),
-        )
+        // A bare file name (`000001.dcm`) has the empty path as its parent: the folder is the current one.
+        let dir = match input.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        // Named as the folder listing names it, so that it is found among the listed files.
+        let wanted = input
+            .file_name()
+            .map_or_else(|| input.to_path_buf(), |n| dir.join(n));
+        // A file that is not a DICOM slice is refused by its own reason, before its folder is searched.
+        if let Err(reason) = read_header(&wanted) {
+            let reason = if reason.starts_with("not a DICOM file")
+                || reason.starts_with("not a readable DICOM file")
+            {
+                format!(
+                    "not a scan brickcast reads: no known extension (.nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd; \
+                     raw data needs --raw-dims) and {reason}"
+                )
+            } else {
+                reason
+            };
+            return Err(FormatError::NoVolume {
+                path: input.into(),
+                reason,
+            });
+        }
+        (dir, Some(wanted))
     };
     let mut files = Vec::new();
     if wanted_file.is_some() {
@@ -534,7 +557,14 @@ pub(crate) fn load(
     let uniform = if n >= 2 {
         let mut sorted = gaps.clone();
         sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2];
+        // The median of an even count is the mean of the two middle gaps (the upper one alone, 93 of the
+        // gaps 4 and 93 mm, would fold three slices spanning 97 mm into two).
+        let m = sorted.len();
+        let median = if m % 2 == 1 {
+            sorted[m / 2]
+        } else {
+            0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
+        };
         let variable = gaps
             .iter()
             .any(|g| (g - median).abs() > SPACING_TOLERANCE * median);
@@ -568,10 +598,14 @@ pub(crate) fn load(
                     reason: format!("{what}; --no-resample forbids resampling"),
                 });
             }
+            // The grid runs from the first slice to the last: as many steps of about the median as fit.
+            let extent = pos[n - 1] - pos[0];
+            let nz = ((extent / median).round() as usize + 1).max(2);
             report.notes.push(format!(
-                "{what}: resampled onto a uniform grid of {median:.3} mm"
+                "{what}: resampled onto a uniform grid of {nz} slices {:.3} mm apart",
+                extent / (nz - 1) as f64
             ));
-            Some(median)
+            Some(nz)
         } else {
             None
         }
@@ -586,14 +620,10 @@ pub(crate) fn load(
             sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (n - 1) as f64),
         ),
         None => (1, normal.map(|c| c * first.pixel_spacing[0])),
-        Some(median) => {
-            let extent = pos[n - 1] - pos[0];
-            let nz = ((extent / median).round() as usize + 1).max(2);
-            (
-                nz,
-                sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (nz - 1) as f64),
-            )
-        }
+        Some(nz) => (
+            nz,
+            sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (nz - 1) as f64),
+        ),
     };
     let dims = [first.cols, first.rows, nz];
     // Signed data are shifted so that stored values are non-negative.

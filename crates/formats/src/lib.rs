@@ -51,6 +51,10 @@ pub struct ReadOptions {
     pub spacing: Option<[f64; 3]>,
     /// Largest volume storage to allocate, in bytes.
     pub limit_bytes: u64,
+    /// Where a detached header's data files (NRRD `data file`, MetaImage `ElementDataFile`) must lie, links
+    /// followed: the viewer's `--root`. `None` (the command line): wherever the header points, relative to its
+    /// folder (`../raw/x.raw`) or absolute; the user named the header.
+    pub data_root: Option<PathBuf>,
 }
 
 impl Default for ReadOptions {
@@ -61,6 +65,7 @@ impl Default for ReadOptions {
             raw: None,
             spacing: None,
             limit_bytes: DEFAULT_LIMIT_BYTES,
+            data_root: None,
         }
     }
 }
@@ -97,6 +102,9 @@ pub struct LoadReport {
     pub chosen_series: Option<usize>,
     /// Things the user should know (resampling applied, gaps, ...).
     pub notes: Vec<String>,
+    /// Surprises the user must be told about, on stderr and in the viewer's status: an orientation that was
+    /// assumed, non-finite voxels.
+    pub warnings: Vec<String>,
 }
 
 impl LoadReport {

@@ -140,20 +140,13 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         };
         (path.to_path_buf(), start as u64, file_len, 1)
     } else {
-        if Path::new(data_file).is_absolute() || data_file.split(['/', '\\']).any(|c| c == "..") {
-            return Err(FormatError::field(
-                path,
-                "ElementDataFile",
-                format!("`{data_file}` points outside the header's folder"),
-            ));
-        }
         if data_file.contains('%') || data_file.starts_with("LIST") {
             return Err(FormatError::Unsupported {
                 path: path.into(),
                 what: format!("ElementDataFile `{data_file}` (file lists)"),
             });
         }
-        let p = path.parent().unwrap_or(Path::new(".")).join(data_file);
+        let p = crate::util::detached_path(path, "ElementDataFile", data_file, opts)?;
         let len = std::fs::metadata(&p)
             .map_err(|e| FormatError::io(&p, e))?
             .len();
@@ -185,7 +178,7 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
             seg.skip = hs as u64;
         }
     }
-    let vol = volume_from_stream(
+    let (vol, non_finite) = volume_from_stream(
         path,
         || Ok(Segments::new(vec![seg.clone()])),
         sample,
@@ -196,8 +189,17 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         wfv,
         opts,
     )?;
-    Ok((
-        vol,
-        LoadReport::file("metaimage", sample, [1.0, 0.0], files_read),
-    ))
+    let mut report = LoadReport::file("metaimage", sample, [1.0, 0.0], files_read);
+    if ["TransformMatrix", "Orientation", "Rotation"]
+        .iter()
+        .all(|k| get(k).is_none())
+    {
+        report.warnings.push(format!(
+            "{}: no TransformMatrix (no orientation): identity assumed, the voxel axes taken as patient \
+             left, posterior, superior (LPS)",
+            path.display()
+        ));
+    }
+    report.warnings.extend(non_finite.warning());
+    Ok((vol, report))
 }

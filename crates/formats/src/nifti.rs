@@ -334,7 +334,7 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         }
         Ok(r)
     };
-    let vol = volume_from_stream(
+    let (vol, non_finite) = volume_from_stream(
         path,
         voxels,
         h.sample,
@@ -345,7 +345,15 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         lps,
         opts,
     )?;
-    let report = LoadReport::file("nifti", h.sample, [slope, inter], 1);
+    let mut report = LoadReport::file("nifti", h.sample, [slope, inter], 1);
+    if h.sform_code <= 0 && h.qform_code <= 0 {
+        report.warnings.push(format!(
+            "{}: sform_code and qform_code are 0 (no orientation): the voxel axes were taken as patient \
+             right-to-left, anterior-to-posterior, inferior-to-superior (NIfTI's identity, pixdim spacing)",
+            path.display()
+        ));
+    }
+    report.warnings.extend(non_finite.warning());
     Ok((vol, report))
 }
 

@@ -222,23 +222,24 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
             }]
         }
         Some(spec) => {
-            let dir = path.parent().unwrap_or(Path::new("."));
             let names = data_file_names(path, spec, get("data file list"), dims[2])?;
             let per_file = (data_len / names.len()) as u64;
             names
                 .iter()
-                .map(|n| Segment {
-                    path: dir.join(n),
-                    offset: 0,
-                    codec,
-                    skip: skip as u64,
-                    len: per_file,
+                .map(|n| {
+                    Ok(Segment {
+                        path: crate::util::detached_path(path, "data file", n, opts)?,
+                        offset: 0,
+                        codec,
+                        skip: skip as u64,
+                        len: per_file,
+                    })
                 })
-                .collect()
+                .collect::<Result<Vec<_>, FormatError>>()?
         }
     };
     let files_read = segments.len();
-    let vol = volume_from_stream(
+    let (vol, non_finite) = volume_from_stream(
         path,
         || Ok(Segments::new(segments.clone())),
         sample,
@@ -249,10 +250,16 @@ pub(crate) fn load(path: &Path, opts: &ReadOptions) -> Result<(Volume, LoadRepor
         wfv,
         opts,
     )?;
-    Ok((
-        vol,
-        LoadReport::file("nrrd", sample, [1.0, 0.0], files_read),
-    ))
+    let mut report = LoadReport::file("nrrd", sample, [1.0, 0.0], files_read);
+    if get("space directions").is_none() {
+        report.warnings.push(format!(
+            "{}: no `space directions` (no orientation): identity assumed, the voxel axes taken as patient \
+             left, posterior, superior (LPS)",
+            path.display()
+        ));
+    }
+    report.warnings.extend(non_finite.warning());
+    Ok((vol, report))
 }
 
 /// File names of a detached header: one name, a `%d` pattern `fmt min max step [subdim]`, or a LIST.
@@ -300,15 +307,6 @@ fn data_file_names(
             "data file",
             format!("{} files for {nz} slices", names.len()),
         ));
-    }
-    for n in &names {
-        if Path::new(n).is_absolute() || n.split(['/', '\\']).any(|c| c == "..") {
-            return Err(FormatError::field(
-                path,
-                "data file",
-                format!("`{n}` points outside the header's folder"),
-            ));
-        }
     }
     Ok(names)
 }

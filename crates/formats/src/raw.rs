@@ -35,7 +35,7 @@ pub(crate) fn load(
         skip: 0,
         len: len as u64,
     };
-    let vol = volume_from_stream(
+    let (vol, non_finite) = volume_from_stream(
         path,
         || Ok(Segments::new(vec![seg.clone()])),
         spec.sample,
@@ -46,5 +46,7 @@ pub(crate) fn load(
         wfv,
         opts,
     )?;
-    Ok((vol, LoadReport::file("raw", spec.sample, [1.0, 0.0], 1)))
+    let mut report = LoadReport::file("raw", spec.sample, [1.0, 0.0], 1);
+    report.warnings.extend(non_finite.warning());
+    Ok((vol, report))
 }

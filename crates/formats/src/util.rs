@@ -4,6 +4,29 @@ use crate::FormatError;
 use std::io::Read;
 use std::path::Path;
 
+/// The path of a detached header's data file `name` (relative to the header's folder, or absolute), refused
+/// when `opts.data_root` is set and the file lies outside it.
+pub(crate) fn detached_path(
+    header: &Path,
+    field: &str,
+    name: &str,
+    opts: &crate::ReadOptions,
+) -> Result<std::path::PathBuf, FormatError> {
+    let p = header.parent().unwrap_or(Path::new(".")).join(name);
+    if let Some(root) = &opts.data_root {
+        let canon = p.canonicalize().map_err(|e| FormatError::io(&p, e))?;
+        let root = root.canonicalize().map_err(|e| FormatError::io(root, e))?;
+        if !canon.starts_with(&root) {
+            return Err(FormatError::field(
+                header,
+                field,
+                format!("`{name}` lies outside the folder scans may be read from"),
+            ));
+        }
+    }
+    Ok(p)
+}
+
 /// True when `data` starts with the gzip magic.
 pub(crate) fn is_gzip(data: &[u8]) -> bool {
     data.starts_with(&[0x1f, 0x8b])

@@ -305,6 +305,8 @@ fn regression_absurd_headers_are_clean_errors() {
             p.to_str().unwrap(),
             &ReadOptions {
                 limit_bytes: LIMIT,
+                // As the viewer reads: data files confined to its root (the CLI follows `..`).
+                data_root: Some(d.clone()),
                 ..Default::default()
             },
             &no_progress,

@@ -409,3 +409,180 @@ fn raw_volume_matches_the_nrrd_it_came_from() {
         .to_string();
     assert!(e.contains("--raw-dims") && e.contains("head.raw"), "{e}");
 }
+
+#[test]
+fn issue12_four_slices_one_truncated_keeps_the_other_three() {
+    let Some(d) = data_path("lidc-chest-ct-dicom/dicom") else {
+        return;
+    };
+    let t = TempDir::new("truncated4");
+    for i in 1..=4 {
+        std::fs::copy(
+            d.join(format!("00000{i}.dcm")),
+            t.0.join(format!("{i}.dcm")),
+        )
+        .unwrap();
+    }
+    // The first file loses its last kilobyte of pixel data: it is skipped, the other three remain. Their
+    // positions are 4 and 93 mm apart (97 mm in all): the grid's spacing is the median gap, 48.5 mm (the mean
+    // of the two middle gaps), which gives three slices over the 97 mm; the upper gap alone (93 mm) gave two.
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(t.0.join("1.dcm"))
+        .unwrap();
+    let len = f.metadata().unwrap().len();
+    f.set_len(len - 1000).unwrap();
+    drop(f);
+    let (v, r) = load_dir(&t.0, &ReadOptions::default()).unwrap();
+    assert_eq!(r.files_skipped.len(), 1, "{:?}", r.files_skipped);
+    assert!(r.files_skipped[0].0.ends_with("1.dcm"));
+    assert_eq!(v.dims()[2], 3);
+    assert!(close(v.spacing()[2], 48.5, 1e-6), "{:?}", v.spacing());
+    let note = r
+        .notes
+        .iter()
+        .find(|n| n.contains("resampled"))
+        .expect("a note on the resampling");
+    assert!(
+        note.contains("48.500 mm") && note.contains("3 slices 48.500 mm apart"),
+        "{note}"
+    );
+}
+
+#[test]
+fn issue12_single_file_of_no_known_format_is_refused_by_its_own_reason() {
+    let Some(d) = data_path("lidc-chest-ct-dicom/dicom") else {
+        return;
+    };
+    let t = TempDir::new("unknown-single");
+    std::fs::copy(d.join("000001.dcm"), t.0.join("000001.dcm")).unwrap();
+    std::fs::write(t.0.join("notes.txt"), "not a scan").unwrap();
+    let e = load(
+        t.0.join("notes.txt").to_str().unwrap(),
+        &ReadOptions::default(),
+        &no_progress,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("notes.txt") && e.contains("no known extension") && !e.contains("000001"),
+        "{e}"
+    );
+}
+
+/// Loads `values` as a raw little-endian f32 volume of `dims`.
+fn raw_f32(tag: &str, dims: [usize; 3], values: &[f32]) -> (Volume, LoadReport) {
+    let t = TempDir::new(tag);
+    let p = t.0.join("v.raw");
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(&p, bytes).unwrap();
+    let opts = ReadOptions {
+        raw: Some(brickcast_formats::RawSpec {
+            dims,
+            sample: brickcast_formats::SampleType::F32,
+            big_endian: false,
+        }),
+        ..Default::default()
+    };
+    load(p.to_str().unwrap(), &opts, &no_progress).unwrap()
+}
+
+#[test]
+fn issue12_non_finite_voxels_are_counted_and_keep_the_range_finite() {
+    // 8x8x8 values 1..=510 (a ramp), three NaN, two +inf, one -inf.
+    let mut v: Vec<f32> = (0..512).map(|i| 1.0 + (i as f32) * 509.0 / 511.0).collect();
+    for i in [3, 100, 200] {
+        v[i] = f32::NAN;
+    }
+    v[7] = f32::INFINITY;
+    v[300] = f32::INFINITY;
+    v[400] = f32::NEG_INFINITY;
+    let (vol, r) = raw_f32("nonfinite", [8, 8, 8], &v);
+    let (lo, hi) = vol.value_range();
+    // The finite ramp's range (values are quantized to 16 bits over it).
+    assert!(close(lo, 1.0, 0.01) && close(hi, 510.0, 0.01), "{lo}..{hi}");
+    let w = r.warnings.join("\n");
+    assert!(
+        w.contains("6 of 512 voxels are not finite (3 NaN, 2 +inf, 1 -inf)"),
+        "{w}"
+    );
+    // The rule: NaN and -inf at the minimum, +inf at the maximum.
+    let at = |i: usize| {
+        let c = [i % 8, (i / 8) % 8, i / 64];
+        vol.encoding().to_value(vol.bricks().voxel(c) as f64)
+    };
+    assert!(close(at(3), lo, 1e-9) && close(at(400), lo, 1e-9));
+    assert!(close(at(7), hi, 1e-9));
+    // All NaN: blank, and said so.
+    let (vol, r) = raw_f32("allnan", [4, 4, 4], &[f32::NAN; 64]);
+    assert_eq!(vol.value_range(), (0.0, 0.0));
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("no voxel has a value")),
+        "{:?}",
+        r.warnings
+    );
+}
+
+#[test]
+fn issue12_missing_orientation_is_a_warning() {
+    let Some((_, r)) = open("vtk-headsq-raw/quarter.nhdr") else {
+        return;
+    };
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("no `space directions`") && w.contains("identity assumed")),
+        "{:?}",
+        r.warnings
+    );
+    // A file with its orientation has no such warning.
+    let (_, r) = open("lidc-chest-ct-dicom/dicom").unwrap();
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+}
+
+#[test]
+fn issue12_detached_data_in_another_folder() {
+    let t = TempDir::new("detached");
+    std::fs::create_dir_all(t.0.join("hdr")).unwrap();
+    std::fs::create_dir_all(t.0.join("raw")).unwrap();
+    let voxels: Vec<u8> = (0..4 * 4 * 4u16).flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(t.0.join("raw/x.raw"), &voxels).unwrap();
+    std::fs::write(
+        t.0.join("hdr/x.nhdr"),
+        "NRRD0004\ndimension: 3\nsizes: 4 4 4\ntype: ushort\nencoding: raw\nendian: little\n\
+         space directions: (1,0,0) (0,1,0) (0,0,1)\ndata file: ../raw/x.raw\n",
+    )
+    .unwrap();
+    std::fs::write(
+        t.0.join("hdr/x.mhd"),
+        "NDims = 3\nDimSize = 4 4 4\nElementType = MET_USHORT\nTransformMatrix = 1 0 0 0 1 0 0 0 1\n\
+         ElementDataFile = ../raw/x.raw\n",
+    )
+    .unwrap();
+    for h in ["hdr/x.nhdr", "hdr/x.mhd"] {
+        let p = t.0.join(h);
+        // The command line reads what the user's header points to.
+        let (v, _) = load(p.to_str().unwrap(), &ReadOptions::default(), &no_progress)
+            .unwrap_or_else(|e| panic!("{h}: {e}"));
+        assert_eq!(v.bricks().voxel([3, 2, 1]), 3 + 2 * 4 + 16);
+        // The viewer confines data files to its root.
+        let confined = ReadOptions {
+            data_root: Some(t.0.join("hdr")),
+            ..Default::default()
+        };
+        let e = load(p.to_str().unwrap(), &confined, &no_progress)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("../raw/x.raw") && e.contains("outside"),
+            "{h}: {e}"
+        );
+        let root = ReadOptions {
+            data_root: Some(t.0.clone()),
+            ..Default::default()
+        };
+        assert!(load(p.to_str().unwrap(), &root, &no_progress).is_ok());
+    }
+}

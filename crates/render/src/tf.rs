@@ -330,6 +330,42 @@ pub fn visibility(
     OpacityTable::new(lo, &vis, bin)
 }
 
+/// Below this fraction of a transfer function's highest opacity, the most opaque value of a volume is
+/// reported as "nearly transparent" by [`transparency_warning`].
+const FAINT_FRACTION: f64 = 0.1;
+
+/// A warning when `tf` shows nothing or almost nothing of `volume`: zero opacity at every value (the image
+/// is black), or at most [`FAINT_FRACTION`] of the TF's highest opacity (an 8-bit volume, 0..255, under a CT
+/// preset in HU reaches 5% of `ct-bone`'s). `None` otherwise.
+pub fn transparency_warning(tf: &TransferFunction, volume: &Volume) -> Option<String> {
+    let (lo, hi) = volume.stored_range();
+    let x = x_of(tf, volume);
+    let most = (lo..=hi).map(|s| tf.alpha(x(s))).fold(0.0, f64::max);
+    let peak = tf.opacity.iter().map(|p| p[1]).fold(0.0, f64::max);
+    let (vmin, vmax) = volume.value_range();
+    let hint = if tf.units == Units::Data {
+        "; the CT presets expect Hounsfield units (a TF in units \"fraction\" follows any range)"
+    } else {
+        ""
+    };
+    if most <= 0.0 {
+        Some(format!(
+            "transfer function `{}` gives zero opacity over the volume's whole value range {vmin}..{vmax} \
+             (data units): the image will be black{hint}",
+            tf.name
+        ))
+    } else if most < FAINT_FRACTION * peak {
+        Some(format!(
+            "transfer function `{}` is nearly transparent over the volume's value range {vmin}..{vmax} \
+             (data units): its opacity there reaches {:.1}% of its highest{hint}",
+            tf.name,
+            100.0 * most / peak
+        ))
+    } else {
+        None
+    }
+}
+
 /// Smallest opacity or colour kept in a [`Lut`]; smaller ones are zero. Below `f32::MIN_POSITIVE` they would be
 /// denormal floats, which the CPU handles about a hundred times slower, and they cannot change an 8-bit image.
 const LUT_FLOOR: f32 = f32::MIN_POSITIVE;
@@ -410,6 +446,25 @@ impl Lut {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn issue12_a_tf_that_shows_nothing_is_reported() {
+        let bone = TransferFunction::preset("ct-bone").unwrap();
+        let ramp = |top: f64| {
+            brickcast_testing::volume_from_fn([16, 16, 16], move |x, _, _| x / 15.0 * top)
+        };
+        // Values 0..100 lie below the bone ramp's start (112): black.
+        let w = transparency_warning(&bone, &ramp(100.0)).expect("a warning");
+        assert!(w.contains("zero opacity") && w.contains("0..100"), "{w}");
+        // 8-bit data under a HU preset: 4.8% of the ramp's opacity at most.
+        let w = transparency_warning(&bone, &ramp(255.0)).expect("a warning");
+        assert!(
+            w.contains("nearly transparent") && w.contains("4.8%"),
+            "{w}"
+        );
+        // Values in HU up to 3000: shown.
+        assert_eq!(transparency_warning(&bone, &ramp(3000.0)), None);
+    }
 
     #[test]
     fn presets_validate_and_round_trip() {

@@ -87,11 +87,11 @@ fn issue11_volume_over_2_32_voxels_matches_reference() {
     );
     for isa in Isa::CONCRETE {
         if !isa.available() {
-            eprintln!(
-                "SKIP: {} path: this CPU lacks {}",
+            brickcast_testing::skipped(&format!(
+                "{} path: this CPU lacks {}",
                 isa.name(),
                 isa.requirement()
-            );
+            ));
             continue;
         }
         let f = r

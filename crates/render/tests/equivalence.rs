@@ -28,11 +28,11 @@ fn isas() -> Vec<Isa> {
         .filter(|isa| {
             let ok = isa.available();
             if !ok {
-                eprintln!(
-                    "SKIP: {} paths: this CPU lacks {}",
+                brickcast_testing::skipped(&format!(
+                    "{} paths: this CPU lacks {}",
                     isa.name(),
                     isa.requirement()
-                );
+                ));
             }
             ok
         })

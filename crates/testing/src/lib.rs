@@ -19,8 +19,31 @@ pub fn data_dir() -> Option<PathBuf> {
             root.display()
         );
     }
-    eprintln!("SKIP: {} not found; real-data test skipped", root.display());
+    skipped(&format!(
+        "{} not found; real-data test skipped",
+        root.display()
+    ));
     None
+}
+
+/// Reports a skipped test (or a skipped part of one) where people read the test output: written straight to
+/// the process's stderr, past libtest's capture (which hides `eprintln!` of passing tests), as
+/// `test NAME ... SKIP: reason` followed by `ok`.
+///
+/// # Panics
+/// In CI (`CI` set): nothing may be skipped there (`.ci/run` installs everything the tests need).
+pub fn skip(reason: &str) {
+    if std::env::var_os("CI").is_some() {
+        panic!("CI is set but this test would be skipped: {reason}");
+    }
+    skipped(reason);
+}
+
+/// Reports a part of a test that this machine cannot run (an instruction set the CPU lacks), past the
+/// capture as [`skip`] does, without failing in CI: the hardware, not the set-up, decides it.
+pub fn skipped(reason: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().write_all(format!("SKIP: {reason}\n").as_bytes());
 }
 
 /// A path under the shared data folder, or `None` (skip) outside CI.

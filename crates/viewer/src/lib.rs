@@ -11,13 +11,14 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod hosts;
 pub mod image;
 pub mod protocol;
 pub mod root;
 mod session;
 
 use axum::extract::{State, WebSocketUpgrade};
-use axum::http::header;
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::Router;
@@ -53,6 +54,7 @@ impl Loaded {
             description: volume.metadata.description.clone(),
             value_range: [lo, hi],
             bytes: volume.storage_bytes(),
+            warnings: report.warnings.clone(),
         };
         let histogram = image::histogram(&volume);
         Self {
@@ -71,16 +73,30 @@ pub struct AppState {
     pub initial: Arc<Loaded>,
     /// Reader options for `open`.
     pub read_options: ReadOptions,
+    /// Which `Host` and `Origin` headers may open the WebSocket.
+    pub hosts: hosts::Hosts,
     cache: Mutex<HashMap<String, Weak<Loaded>>>,
 }
 
 impl AppState {
-    /// The shared state of a server that starts every connection on `initial`.
+    /// The shared state of a server that starts every connection on `initial`, answering loopback names and
+    /// IP addresses ([`hosts::Hosts::loopback`]).
     pub fn new(initial: Loaded, root: Option<Root>, read_options: ReadOptions) -> Arc<Self> {
+        Self::with_hosts(initial, root, read_options, hosts::Hosts::loopback())
+    }
+
+    /// [`AppState::new`] answering the host names of `hosts`.
+    pub fn with_hosts(
+        initial: Loaded,
+        root: Option<Root>,
+        read_options: ReadOptions,
+        hosts: hosts::Hosts,
+    ) -> Arc<Self> {
         Arc::new(Self {
             root,
             initial: Arc::new(initial),
             read_options,
+            hosts,
             cache: Mutex::new(HashMap::new()),
         })
     }
@@ -99,8 +115,13 @@ impl AppState {
         name: &str,
         progress: brickcast_formats::Progress<'_>,
     ) -> Result<Arc<Loaded>, String> {
-        let (vol, report) = brickcast_formats::load(input, &self.read_options, progress).map_err(
-            |e: FormatError| {
+        // Detached data files must lie under the root, as the headers naming them do.
+        let opts = ReadOptions {
+            data_root: self.root.as_ref().map(|r| r.dir().to_path_buf()),
+            ..self.read_options.clone()
+        };
+        let (vol, report) =
+            brickcast_formats::load(input, &opts, progress).map_err(|e: FormatError| {
                 // The full chain: which file, which field, and the cause.
                 let mut s = e.to_string();
                 let mut src = std::error::Error::source(&e);
@@ -109,9 +130,18 @@ impl AppState {
                     s.push_str(&c.to_string());
                     src = c.source();
                 }
-                s
-            },
-        )?;
+                // Only paths relative to the root reach the page.
+                match &self.root {
+                    Some(root) => root.redact(&s),
+                    None => s,
+                }
+            })?;
+        let mut report = report;
+        if let Some(root) = &self.root {
+            for w in &mut report.warnings {
+                *w = root.redact(w);
+            }
+        }
         let l = Arc::new(Loaded::new(vol, &report, name));
         let mut cache = self.cache.lock().expect("cache");
         cache.retain(|_, w| w.strong_count() > 0);
@@ -135,7 +165,15 @@ fn asset(body: &'static str, mime: &'static str) -> Response {
         .into_response()
 }
 
-async fn ws(upgrade: WebSocketUpgrade, State(state): State<Arc<AppState>>) -> Response {
+async fn ws(
+    headers: HeaderMap,
+    State(state): State<Arc<AppState>>,
+    upgrade: WebSocketUpgrade,
+) -> Response {
+    // Refused before the upgrade: a page of another web site, or a rebinding DNS name (see `hosts`).
+    if let Err(why) = state.hosts.check(&headers) {
+        return (StatusCode::FORBIDDEN, format!("forbidden: {why}\n")).into_response();
+    }
     upgrade
         .max_message_size(protocol::HARD_MESSAGE_BYTES)
         .max_frame_size(protocol::HARD_MESSAGE_BYTES)
@@ -159,10 +197,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         )
         .route("/ws", get(ws))
         // Browsers ask for an icon; there is none.
-        .route(
-            "/favicon.ico",
-            get(|| async { axum::http::StatusCode::NO_CONTENT }),
-        )
+        .route("/favicon.ico", get(|| async { StatusCode::NO_CONTENT }))
         .with_state(state)
 }
 

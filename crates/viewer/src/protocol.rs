@@ -196,6 +196,9 @@ pub struct VolumeInfo {
     pub value_range: [f64; 2],
     /// Bytes of the bricked voxels.
     pub bytes: u64,
+    /// What the reader had to assume or could not represent (no orientation, non-finite voxels).
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 /// The volume's histogram in data units.
@@ -297,6 +300,9 @@ pub struct FrameHeader {
     /// The instruction set the frame ran on.
     #[serde(default)]
     pub isa: String,
+    /// Warnings the status line shows: the volume's, and a transfer function that shows nothing.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Renderer counters of the frame.
     pub counters: Counters,
 }

@@ -93,6 +93,14 @@ impl Root {
             .unwrap_or_default()
     }
 
+    /// `message` with the root's absolute path taken out: `/srv/scans/ct/1.dcm` becomes `ct/1.dcm` and the
+    /// root itself `.`, so that error replies show the page only paths relative to the root.
+    pub fn redact(&self, message: &str) -> String {
+        let dir = self.dir.to_string_lossy();
+        let with_sep = format!("{dir}{}", std::path::MAIN_SEPARATOR);
+        message.replace(&with_sep, "").replace(dir.as_ref(), ".")
+    }
+
     /// Lists the scans and folders of `rel`: folders (marked `dicom` when they hold DICOM files) first,
     /// then files of the formats brickcast reads; hidden names and links out of the root are left out.
     pub fn list(&self, rel: &str) -> Result<Vec<Entry>, RootError> {
@@ -182,6 +190,17 @@ mod tests {
         }
         let root = Root::new(&base.join("root")).unwrap();
         (base, root)
+    }
+
+    #[test]
+    fn issue12_redact_leaves_only_relative_paths() {
+        let (base, root) = tree("redact");
+        let d = root.dir().display().to_string();
+        assert_eq!(
+            root.redact(&format!("{d}/scans/a.nii: bad header; in {d}")),
+            "scans/a.nii: bad header; in ."
+        );
+        let _ = std::fs::remove_dir_all(base);
     }
 
     #[test]

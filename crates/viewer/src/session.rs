@@ -195,6 +195,8 @@ struct RenderState {
     tf: TransferFunction,
     /// Seconds per pixel of the last interactive frame.
     interactive_cost: Option<f64>,
+    /// The transfer function last checked for showing nothing, and the warning it got.
+    tf_checked: Option<(TransferFunction, Option<String>)>,
 }
 
 /// The image edge fraction and step of a frame.
@@ -244,6 +246,12 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
     if v.interactive {
         rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w as f64 * h as f64));
     }
+    if rs.tf_checked.as_ref().is_none_or(|(tf, _)| *tf != rs.tf) {
+        let w = brickcast_render::tf::transparency_warning(&rs.tf, &rs.loaded.volume);
+        rs.tf_checked = Some((rs.tf.clone(), w));
+    }
+    let mut warnings = rs.loaded.info.warnings.clone();
+    warnings.extend(rs.tf_checked.as_ref().and_then(|(_, w)| w.clone()));
     let te = Instant::now();
     let (w, h) = (w as usize, h as usize);
     let rgb = frame.image.to_rgb8();
@@ -265,6 +273,7 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
         render_ms: render_s * 1e3,
         encode_ms: te.elapsed().as_secs_f64() * 1e3,
         isa: frame.isa.name().into(),
+        warnings,
         counters: frame.counters,
     };
     Ok(header.pack(&bytes))
@@ -312,6 +321,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
         request,
         tf,
         interactive_cost: None,
+        tf_checked: None,
     };
     if tx.send(volume_msg(&rs)).await.is_err() {
         return;
@@ -344,6 +354,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                     rs.loaded = loaded;
                     rs.renderer = renderer;
                     rs.interactive_cost = None;
+                    rs.tf_checked = None;
                     if tx.send(volume_msg(&rs)).await.is_err() {
                         return;
                     }

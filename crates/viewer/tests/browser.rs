@@ -8,10 +8,9 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 fn missing(what: &str) {
-    if std::env::var_os("CI").is_some() {
-        panic!("CI is set but {what} is missing (.ci/run installs it)");
-    }
-    eprintln!("SKIP: {what} is missing; browser test skipped");
+    brickcast_testing::skip(&format!(
+        "{what} is missing; browser test skipped (.ci/run installs it)"
+    ));
 }
 
 #[test]

@@ -215,7 +215,6 @@ async fn path_traversal_is_refused() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn opens_a_real_dicom_series_under_the_root_with_progress() {
     let Some(data) = brickcast_testing::data_dir() else {
-        eprintln!("skipping: ../shared/data not found");
         return;
     };
     let addr = server("demo:32x32x32", Some(&data));
@@ -247,4 +246,74 @@ async fn opens_a_real_dicom_series_under_the_root_with_progress() {
     send(&mut ws, view(3, 30.0, 128, false)).await;
     let (h, _, _) = until_frame(&mut ws, 3).await;
     assert!(h.counters.samples_visible > 0);
+}
+
+/// A WebSocket handshake to `addr` with the given `Host` and `Origin` headers; the HTTP status it got.
+async fn handshake_status(addr: std::net::SocketAddr, host: &str, origin: Option<&str>) -> u16 {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::http::HeaderValue;
+    let mut req = format!("ws://{addr}/ws").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("host", HeaderValue::from_str(host).unwrap());
+    if let Some(o) = origin {
+        req.headers_mut()
+            .insert("origin", HeaderValue::from_str(o).unwrap());
+    }
+    match tokio_tungstenite::connect_async(req).await {
+        Ok((_, resp)) => resp.status().as_u16(),
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => resp.status().as_u16(),
+        Err(e) => panic!("handshake failed otherwise: {e}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue12_other_web_pages_and_rebound_names_cannot_open_the_websocket() {
+    let addr = server("demo:32x32x32", None);
+    let own = format!("127.0.0.1:{}", addr.port());
+    let local = format!("localhost:{}", addr.port());
+    // The viewer's own page, and clients that are not browsers (no Origin).
+    assert_eq!(
+        handshake_status(addr, &own, Some(&format!("http://{own}"))).await,
+        101
+    );
+    assert_eq!(
+        handshake_status(addr, &local, Some(&format!("http://{local}"))).await,
+        101
+    );
+    assert_eq!(handshake_status(addr, &own, None).await, 101);
+    // Cross-site WebSocket hijacking: another site's page in the same browser.
+    assert_eq!(
+        handshake_status(addr, &own, Some("http://evil.example")).await,
+        403
+    );
+    assert_eq!(handshake_status(addr, &own, Some("null")).await, 403);
+    assert_eq!(
+        handshake_status(addr, &own, Some("http://127.0.0.1:1")).await,
+        403
+    );
+    // DNS rebinding: a foreign name that resolves to loopback.
+    let rebound = format!("evil.example:{}", addr.port());
+    assert_eq!(
+        handshake_status(addr, &rebound, Some(&format!("http://{rebound}"))).await,
+        403
+    );
+    assert_eq!(handshake_status(addr, &rebound, None).await, 403);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue12_error_replies_name_paths_relative_to_the_root() {
+    let base = std::env::temp_dir().join(format!("brickcast-viewer-redact-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    std::fs::create_dir_all(base.join("root/scans")).unwrap();
+    std::fs::write(base.join("root/scans/bad.nii"), b"not a NIfTI header").unwrap();
+    let addr = server("demo:32x32x32", Some(&base.join("root")));
+    let mut ws = connect(addr).await;
+    until_text(&mut ws, "volume").await;
+    send(&mut ws, json!({"type": "open", "path": "scans/bad.nii"})).await;
+    let (e, _) = until_text(&mut ws, "error").await;
+    let m = e["message"].as_str().unwrap();
+    let abs = base.canonicalize().unwrap();
+    assert!(m.contains("scans/bad.nii"), "{m}");
+    assert!(!m.contains(abs.to_str().unwrap()), "an absolute path: {m}");
+    let _ = std::fs::remove_dir_all(&base);
 }

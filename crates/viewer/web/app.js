@@ -105,7 +105,9 @@ function onFrame(buf) {
     const c = header.counters;
     const all = Math.max(1, c.samples_taken + c.skipped_brick + c.skipped_projection + c.skipped_octree + c.skipped_cic);
     const pct = (v) => (100 * v / all).toFixed(0) + '%';
-    setStatus(`${header.interactive ? 'moving' : 'still'} ${header.width}×${header.height} ${header.isa}` +
+    stats.warnings = header.warnings || [];
+    setStatus((stats.warnings.length ? `warning: ${stats.warnings.join('; ')} | ` : '') +
+      `${header.interactive ? 'moving' : 'still'} ${header.width}×${header.height} ${header.isa}` +
       ` step ${header.step} | render ${header.render_ms.toFixed(0)} ms, encode ${header.encode_ms.toFixed(0)} ms,` +
       ` round trip ${rtt.toFixed(0)} ms | samples ${(c.samples_taken / 1e6).toFixed(2)} M,` +
       ` skipped: bricks ${pct(c.skipped_brick)} projection ${pct(c.skipped_projection)}` +

@@ -12,7 +12,7 @@ fn with_backends(check: impl Fn(&dyn Fn(Isa) -> bool)) {
     check(&|isa| {
         let ok = isa.available();
         if !ok {
-            eprintln!("SKIP: {} not available on this CPU", isa.name());
+            brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
         }
         ok
     });
