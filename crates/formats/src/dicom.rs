@@ -314,9 +314,7 @@ pub(crate) fn load(
             .map_or_else(|| input.to_path_buf(), |n| dir.join(n));
         // A file that is not a DICOM slice is refused by its own reason, before its folder is searched.
         if let Err(reason) = read_header(&wanted) {
-            let reason = if reason.starts_with("not a DICOM file")
-                || reason.starts_with("not a readable DICOM file")
-            {
+            let reason = if reason.starts_with("not a DICOM file") {
                 format!(
                     "not a scan brickcast reads: no known extension (.nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd; \
                      raw data needs --raw-dims) and {reason}"

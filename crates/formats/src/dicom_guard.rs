@@ -7,6 +7,8 @@ use std::path::Path;
 
 /// Bytes of a file read for the scan at first; the whole file is read only when the header is longer.
 const HEAD_BYTES: usize = 64 << 10;
+/// Most bytes accepted after a native pixel data value (padding, a few trailing elements).
+const MAX_TRAILER_BYTES: u64 = 16 << 20;
 /// Deepest sequence nesting accepted.
 const MAX_DEPTH: usize = 16;
 const UNDEFINED: u32 = 0xffff_ffff;
@@ -76,7 +78,7 @@ impl Scan<'_> {
                     Ok(Ok(pos))
                 };
             }
-            if pos + 12 > self.d.len() {
+            if pos + 8 > self.d.len() {
                 return Ok(Err(Stop::NeedMore));
             }
             let meta = top && self.u16(pos, false) == 0x0002;
@@ -88,6 +90,13 @@ impl Scan<'_> {
             let group = self.u16(pos, big);
             let elem = self.u16(pos + 2, big);
             if group == 0xfffe {
+                if top {
+                    // Items and delimiters belong inside sequences and encapsulated pixel data; at the top level
+                    // one would end the scan early while dicom-rs read on.
+                    return Err(format!(
+                        "item or delimiter (FFFE,{elem:04X}) at byte {pos} outside any sequence"
+                    ));
+                }
                 let len = self.u32(pos + 4, big);
                 pos += 8;
                 match elem {
@@ -113,6 +122,15 @@ impl Scan<'_> {
                 continue;
             }
             let (vr, len, header) = if explicit {
+                if pos + 12 > self.d.len() {
+                    // A long-VR header needs 12 bytes; past the end of the whole file it is cut off.
+                    if self.d.len() as u64 >= self.file_len {
+                        return Err(format!(
+                            "element at byte {pos} is cut off by the end of the file"
+                        ));
+                    }
+                    return Ok(Err(Stop::NeedMore));
+                }
                 let vr = [self.d[pos + 4], self.d[pos + 5]];
                 if !KNOWN_VRS.chunks(2).any(|k| k == vr) {
                     return Err(format!(
@@ -142,7 +160,9 @@ impl Scan<'_> {
                     (vr, self.u16(pos + 6, big) as u32, 8)
                 }
             } else {
-                (*b"??", self.u32(pos + 4, big), 8)
+                // Implicit VR: the VR the dictionary gives (as dicom-rs takes it), so that lengths are checked
+                // against its unit all the same.
+                (implicit_vr(group, elem), self.u32(pos + 4, big), 8)
             };
             let start = pos + header;
             let unit = match &vr {
@@ -168,6 +188,20 @@ impl Scan<'_> {
                 // Deflated data set: the structure is compressed; dicom-rs inflates it and lengths are checked there.
                 return Ok(Err(Stop::Done));
             }
+            if group == 0x0000 {
+                // Command elements belong to network messages, never to a file's data set; dicom-rs reserves
+                // memory by what it reads there (a mutated tag turned into (0000,0000) made it reserve 3 GiB).
+                return Err(format!(
+                    "command element ({group:04X},{elem:04X}) at byte {pos} in the data set"
+                ));
+            }
+            if elem == 0x0000 && len != 4 {
+                // A group length is one UL; dicom-rs reserves memory by a longer one's contents (a 50-byte
+                // (00FF,0000) of text made it reserve 3.6 GiB).
+                return Err(format!(
+                    "group length ({group:04X},0000) at byte {pos} is {len} bytes long, not 4"
+                ));
+            }
             let pixel = top && group == 0x7fe0 && elem == 0x0010;
             if len == UNDEFINED {
                 // A sequence, or encapsulated pixel data, delimited by items.
@@ -185,6 +219,8 @@ impl Scan<'_> {
                 self.pixel = Some((start as u64, len));
                 return Ok(Err(Stop::Done));
             }
+            // In implicit VR the dictionary says which elements are sequences, as it tells dicom-rs, which
+            // parses their items (and allocates their elements' lengths) too.
             if &vr == b"SQ" {
                 if start + len as usize > self.d.len() {
                     return Ok(Err(Stop::NeedMore));
@@ -210,6 +246,22 @@ impl Scan<'_> {
     }
 }
 
+/// The VR the standard dictionary gives `(group,elem)` (what an implicit-VR parser assumes), as two letters;
+/// `??` when it has none or it depends on the data (OB or OW pixel data).
+fn implicit_vr(group: u16, elem: u16) -> [u8; 2] {
+    use dicom_core::dictionary::{DataDictionary, VirtualVr};
+    match dicom_dictionary_std::StandardDataDictionary
+        .by_tag(dicom_core::Tag(group, elem))
+        .map(|e| e.vr)
+    {
+        Some(VirtualVr::Exact(vr)) => {
+            let b = vr.to_bytes();
+            [b[0], b[1]]
+        }
+        _ => *b"??",
+    }
+}
+
 /// Checks that `path` looks like a DICOM file whose declared lengths all fit in it; returns the byte offset
 /// and length of its native (defined-length) PixelData value when there is one.
 pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
@@ -223,7 +275,9 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
     if head.len() < 132 || &head[128..132] != b"DICM" {
         return Err("not a DICOM file (no DICM preamble)".into());
     }
-    let run = |d: &[u8]| -> Result<(Result<usize, Stop>, PixelSpan), String> {
+    // The scan's result, the pixel data span, and the data set's encoding (big endian, explicit VR).
+    type Scanned = (Result<usize, Stop>, PixelSpan, bool, bool);
+    let run = |d: &[u8]| -> Result<Scanned, String> {
         let mut s = Scan {
             d,
             file_len,
@@ -233,13 +287,58 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
             pixel: None,
         };
         let r = s.walk(132, None, 0, true)?;
-        Ok((r, s.pixel))
+        Ok((r, s.pixel, s.big, s.explicit))
     };
-    match run(&head)? {
-        (Err(Stop::NeedMore), _) => {
+    let (pixel, big, explicit) = match run(&head)? {
+        (Err(Stop::NeedMore), ..) => {
             let all = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-            Ok(run(&all)?.1)
+            match run(&all)? {
+                // The whole file cannot need more: the structure ran past its end.
+                (Err(Stop::NeedMore), ..) => {
+                    return Err("the element structure runs past the end of the file".into())
+                }
+                (_, pixel, big, explicit) => (pixel, big, explicit),
+            }
         }
-        (_, pixel) => Ok(pixel),
+        (_, pixel, big, explicit) => (pixel, big, explicit),
+    };
+    // Elements after the pixel data are parsed too (dicom-rs reads on past it when the data set is out of
+    // order): their lengths must fit as well.
+    if let Some((at, len)) = pixel {
+        let end = at + len as u64;
+        if end < file_len {
+            let trailer = file_len - end;
+            if trailer > MAX_TRAILER_BYTES {
+                return Err(format!(
+                    "{trailer} bytes after the pixel data (at most {MAX_TRAILER_BYTES} are accepted)"
+                ));
+            }
+            use std::io::{Seek, SeekFrom};
+            f.seek(SeekFrom::Start(end))
+                .map_err(|e| format!("cannot seek: {e}"))?;
+            let mut t = Vec::with_capacity(trailer as usize);
+            (&mut f)
+                .take(trailer)
+                .read_to_end(&mut t)
+                .map_err(|e| format!("cannot read: {e}"))?;
+            let mut s = Scan {
+                d: &t,
+                file_len: t.len() as u64,
+                big,
+                explicit,
+                ts: "trailer".into(),
+                pixel: None,
+            };
+            // As a top level: it ends with the file. Whole, it cannot need more.
+            let r = s
+                .walk(0, None, 0, true)
+                .map_err(|e| format!("after the pixel data (byte {end} on): {e}"))?;
+            if let Err(Stop::NeedMore) = r {
+                return Err(
+                    "the elements after the pixel data run past the end of the file".into(),
+                );
+            }
+        }
     }
+    Ok(pixel)
 }

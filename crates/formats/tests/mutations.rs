@@ -350,6 +350,196 @@ fn regression_dicom_crashers_found_by_mutation() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// Loads `bad` as `name` in a fresh folder: it must be refused, raising the heap by under 16 MiB (the crashers
+/// below are files of a few KB that once made dicom-rs reserve 0.5 to 4 GiB); returns the error.
+fn refused_within_16_mib(tag: &str, name: &str, bad: &[u8]) -> String {
+    let d = tmp(tag);
+    let f = d.join(name);
+    std::fs::write(&f, bad).unwrap();
+    let before = LIVE.load(Ordering::Relaxed);
+    PEAK.store(before, Ordering::Relaxed);
+    let r = load(f.to_str().unwrap(), &ReadOptions::default(), &no_progress);
+    let peak = PEAK.load(Ordering::Relaxed).saturating_sub(before);
+    let _ = std::fs::remove_dir_all(&d);
+    let e = r
+        .err()
+        .unwrap_or_else(|| panic!("{tag}: accepted"))
+        .to_string();
+    assert!(
+        peak < 16 << 20,
+        "{tag}: {peak} bytes for a {}-byte file ({e})",
+        bad.len()
+    );
+    e
+}
+
+#[test]
+fn issue12_fuzz_crasher_implicit_vr_sequence_item_length() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom`: rtdose.dcm is implicit VR, where no VR says which elements
+    // are sequences, so the pre-scan skipped them whole; the length of an element in a sequence item,
+    // (300C,0006), set to 0xFF000002 made dicom-rs allocate 4 GiB. The pre-scan now takes sequences from the
+    // dictionary, as dicom-rs does.
+    let Some(p) = data_path("pydicom-codec-samples/rtdose.dcm") else {
+        return;
+    };
+    let data = std::fs::read(&p).unwrap();
+    // (300C,0006) with its 4-byte length 2 ("1 "), in an item.
+    let at = data
+        .windows(8)
+        .position(|w| w == [0x0c, 0x30, 0x06, 0x00, 0x02, 0x00, 0x00, 0x00])
+        .expect("(300C,0006) with length 2")
+        + 4;
+    let mut bad = data.clone();
+    bad[at + 3] = 0xff;
+    refused_within_16_mib("fuzz-crasher", "dose.dcm", &bad);
+}
+
+#[test]
+fn issue12_fuzz_crasher_length_at_the_end_of_a_truncated_file() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom`: MR_small_implicit.dcm cut 3 bytes after the length of
+    // (0008,0014), whose high byte became 0xFE. The pre-scan wanted 12 header bytes (an explicit long VR's),
+    // found 11, asked for the rest of the file, got the same bytes and let the file through; dicom-rs
+    // allocated 4 GiB. Implicit headers need 8 bytes, and a whole file cannot need more.
+    let Some(p) = data_path("pydicom-codec-samples/MR_small_implicit.dcm") else {
+        return;
+    };
+    let data = std::fs::read(&p).unwrap();
+    let at = data
+        .windows(4)
+        .position(|w| w == [0x08, 0x00, 0x14, 0x00])
+        .expect("(0008,0014)")
+        + 4;
+    let mut bad = data[..at + 7].to_vec();
+    bad[at + 3] = 0xfe;
+    refused_within_16_mib("fuzz-crasher-end", "mr.dcm", &bad);
+}
+
+#[test]
+fn issue12_fuzz_crasher_command_element_in_the_data_set() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom --workers 1` (its heaviest input): six bytes of rtdose.dcm
+    // changed, turning the tag (0020,0052) into (0000,0000); dicom-rs then reserved about 3 GiB (untouched, so
+    // the resident memory stayed small). Command elements never belong in a file's data set: refused.
+    let Some(p) = data_path("pydicom-codec-samples/rtdose.dcm") else {
+        return;
+    };
+    let mut bad = std::fs::read(&p).unwrap();
+    for (at, was, now) in [
+        (869, 0x20, 0x01),
+        (870, 0x20, 0x00),
+        (872, 0x52, 0x00),
+        (2821, 0x24, 0x01),
+        (2822, 0x12, 0x00),
+        (2824, 0xe8, 0x00),
+    ] {
+        assert_eq!(bad[at], was, "rtdose.dcm byte {at}");
+        bad[at] = now;
+    }
+    refused_within_16_mib("fuzz-crasher-command", "dose.dcm", &bad);
+}
+
+#[test]
+fn issue12_fuzz_crasher_long_group_length() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom --seed 4` (its heaviest input): three bytes of rtdose.dcm
+    // turned the tag (0020,0052) into (00FF,0000), a group length 50 bytes long; dicom-rs reserved 3.6 GiB by
+    // its contents. A group length is one UL: any other length is refused.
+    let Some(p) = data_path("pydicom-codec-samples/rtdose.dcm") else {
+        return;
+    };
+    let mut bad = std::fs::read(&p).unwrap();
+    for (at, was, now) in [(869, 0x20, 0xff), (870, 0x20, 0xff), (872, 0x52, 0x00)] {
+        assert_eq!(bad[at], was, "rtdose.dcm byte {at}");
+        bad[at] = now;
+    }
+    refused_within_16_mib("fuzz-crasher-group-length", "dose.dcm", &bad);
+}
+
+#[test]
+fn issue12_fuzz_crasher_implicit_vr_misaligned_length() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom --seed 5` (its heaviest input): in implicit-VR rtdose.dcm the
+    // tag (0008,0070) became (0008,0001), a UL by the dictionary, with the 22 bytes of a manufacturer's name;
+    // dicom-rs read whole UL values, lost its place and reserved 540 MB by what it read next. The pre-scan now
+    // takes implicit VRs from the dictionary and checks their lengths' units as it does for explicit VRs.
+    let Some(p) = data_path("pydicom-codec-samples/rtdose.dcm") else {
+        return;
+    };
+    let mut bad = std::fs::read(&p).unwrap();
+    assert_eq!(&bad[470..474], &[0x08, 0x00, 0x70, 0x00]);
+    bad[472] = 0x01;
+    bad[2120] = 0;
+    bad[2121] = 0;
+    let k = bad
+        .windows(13)
+        .rposition(|w| {
+            w == [
+                0x60, 0x8a, 0x10, 0x00, 0x78, 0x86, 0x10, 0x00, 0x08, 0x6f, 0x10, 0x00, 0x38,
+            ]
+        })
+        .expect("the end of the dose grid");
+    bad.splice(k + 5..k + 5, [0x72, 0x1c, 0xd8, 0xc9, 0x82, 0x89]);
+    let e = refused_within_16_mib("fuzz-crasher-implicit-unit", "dose.dcm", &bad);
+    assert!(e.contains("(0008,0001)"), "{e}");
+}
+
+#[test]
+fn issue12_fuzz_crasher_delimiter_at_the_top_level() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom --seed 6 --workers 1` (its heaviest input): 693_J2KI.dcm with an
+    // element and an item delimiter (FFFE,E00D) inserted before its encapsulated pixel data. The pre-scan took
+    // the delimiter for the end of the data set; dicom-rs read on and reserved 3.7 GiB. Items and delimiters
+    // outside any sequence are now refused.
+    let Some(p) = data_path("pydicom-codec-samples/693_J2KI.dcm") else {
+        return;
+    };
+    let mut bad = std::fs::read(&p).unwrap();
+    let px = bad
+        .windows(6)
+        .position(|w| w == [0xe0, 0x7f, 0x10, 0x00, b'O', b'W'])
+        .expect("PixelData");
+    let mut insert = vec![0x08, 0x00, 0x04, 0x01, b'L', b'O', 0x12, 0x00];
+    insert.extend(b"Lossy Compression ");
+    insert.extend([0xfe, 0xff, 0x0d, 0xe0]);
+    bad.splice(px..px, insert);
+    let e = refused_within_16_mib("fuzz-crasher-delimiter", "j2k.dcm", &bad);
+    assert!(e.contains("(FFFE,E00D)"), "{e}");
+}
+
+#[test]
+fn issue12_fuzz_crasher_element_after_the_pixel_data() {
+    let _guard = serial();
+    // Found by `brickcast-fuzz --target dicom` (its heaviest input): MR_small.dcm with (0008,0021) and
+    // (0008,0022) renumbered out of order, and 8 bytes inserted after the pixel data. dicom-rs then read on past
+    // the pixel data into an element of unknown VR and reserved 4 GiB. The pre-scan stopped at the pixel data;
+    // it now checks the elements after it too.
+    let Some(p) = data_path("pydicom-codec-samples/MR_small.dcm") else {
+        return;
+    };
+    let data = std::fs::read(&p).unwrap();
+    let mut bad = data.clone();
+    for (tag, now) in [
+        ([0x08, 0x00, 0x21, 0x00], [0x08, 0x00, 0x21, 0xff]),
+        ([0x08, 0x00, 0x22, 0x00], [0x08, 0x00, 0x32, 0x00]),
+    ] {
+        let at = bad
+            .windows(4)
+            .position(|w| w == tag)
+            .expect("a tag of MR_small.dcm");
+        bad[at..at + 4].copy_from_slice(&now);
+    }
+    // The pixel data, (7FE0,0010) OW, 8192 bytes, ends where the trailing padding element starts.
+    let px = bad
+        .windows(6)
+        .position(|w| w == [0xe0, 0x7f, 0x10, 0x00, b'O', b'W'])
+        .expect("PixelData");
+    let end = px + 12 + 0x2000;
+    bad.splice(end..end, [0xa9, 0x05, 0x59, 0x05, 0x69, 0x04, 0x5e, 0x03]);
+    refused_within_16_mib("fuzz-crasher-trailer", "mr.dcm", &bad);
+}
+
 #[test]
 fn issue5_peak_memory_while_loading_stays_under_1_3x() {
     // Streaming readers: the heap never holds much more than the bricked volume itself.

@@ -206,7 +206,7 @@ pub enum RenderError {
 /// rendered from several threads at once.
 pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
     volume: V,
-    stats: BrickStats,
+    stats: Arc<BrickStats>,
     prepared: prepare::Prepared,
     pools: Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>,
     scratch: cast::ScratchPool,
@@ -215,7 +215,7 @@ pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
 impl<V: Deref<Target = Volume>> Renderer<V> {
     /// Pre-processing: per-brick statistics.
     pub fn new(volume: V) -> Self {
-        let stats = BrickStats::build(volume.bricks());
+        let stats = Arc::new(BrickStats::build(volume.bricks()));
         Self {
             volume,
             stats,
@@ -223,6 +223,29 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             pools: Mutex::new(HashMap::new()),
             scratch: cast::ScratchPool::default(),
         }
+    }
+
+    /// A renderer over `volume` that shares the pre-processing of another renderer of the same volume
+    /// ([`Renderer::stats`]): the viewer's connections pre-process a scan once, not once per tab. `None` when
+    /// the statistics are of a volume of another brick layout.
+    pub fn with_stats(volume: V, stats: Arc<BrickStats>) -> Option<Self> {
+        if stats.brick_count() != volume.bricks().brick_count()
+            || stats.stored_range() != volume.stored_range()
+        {
+            return None;
+        }
+        Some(Self {
+            volume,
+            stats,
+            prepared: prepare::Prepared::default(),
+            pools: Mutex::new(HashMap::new()),
+            scratch: cast::ScratchPool::default(),
+        })
+    }
+
+    /// The per-brick statistics (the pre-processing), to share with [`Renderer::with_stats`].
+    pub fn stats(&self) -> &Arc<BrickStats> {
+        &self.stats
     }
 
     /// The volume.

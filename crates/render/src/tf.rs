@@ -332,7 +332,7 @@ pub fn visibility(
 
 /// Below this fraction of a transfer function's highest opacity, the most opaque value of a volume is
 /// reported as "nearly transparent" by [`transparency_warning`].
-const FAINT_FRACTION: f64 = 0.1;
+pub const FAINT_FRACTION: f64 = 0.1;
 
 /// A warning when `tf` shows nothing or almost nothing of `volume`: zero opacity at every value (the image
 /// is black), or at most [`FAINT_FRACTION`] of the TF's highest opacity (an 8-bit volume, 0..255, under a CT

@@ -39,6 +39,8 @@ pub struct Loaded {
     pub info: VolumeInfo,
     /// Its histogram.
     pub histogram: Histogram,
+    /// Its pre-processing (per-brick statistics), shared by every connection's renderer.
+    pub stats: Arc<brickcast_accel::BrickStats>,
 }
 
 impl Loaded {
@@ -57,7 +59,9 @@ impl Loaded {
             warnings: report.warnings.clone(),
         };
         let histogram = image::histogram(&volume);
+        let stats = Arc::new(brickcast_accel::BrickStats::build(volume.bricks()));
         Self {
+            stats,
             volume: Arc::new(volume),
             info,
             histogram,
@@ -75,6 +79,12 @@ pub struct AppState {
     pub read_options: ReadOptions,
     /// Which `Host` and `Origin` headers may open the WebSocket.
     pub hosts: hosts::Hosts,
+    /// Frames rendering at once, across connections (as many as cores; fair, first come first served).
+    pub render_slots: Arc<tokio::sync::Semaphore>,
+    /// The lane of each connection's first frame (one at a time, besides `render_slots`).
+    pub first_frame_slots: Arc<tokio::sync::Semaphore>,
+    /// Open WebSocket connections.
+    connections: Arc<std::sync::atomic::AtomicUsize>,
     cache: Mutex<HashMap<String, Weak<Loaded>>>,
 }
 
@@ -97,8 +107,18 @@ impl AppState {
             initial: Arc::new(initial),
             read_options,
             hosts,
+            render_slots: Arc::new(tokio::sync::Semaphore::new(
+                std::thread::available_parallelism().map_or(2, |n| n.get()),
+            )),
+            first_frame_slots: Arc::new(tokio::sync::Semaphore::new(1)),
+            connections: Default::default(),
             cache: Mutex::new(HashMap::new()),
         })
+    }
+
+    /// WebSocket connections open now.
+    pub fn connections(&self) -> usize {
+        self.connections.load(std::sync::atomic::Ordering::Acquire)
     }
 
     fn cached(&self, input: &str) -> Option<Arc<Loaded>> {
@@ -174,10 +194,45 @@ async fn ws(
     if let Err(why) = state.hosts.check(&headers) {
         return (StatusCode::FORBIDDEN, format!("forbidden: {why}\n")).into_response();
     }
+    // Each connection holds a renderer and its caches: their number is bounded.
+    let Some(guard) = ConnectionGuard::take(&state.connections) else {
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("too many connections (at most {MAX_CONNECTIONS})\n"),
+        )
+            .into_response();
+    };
     upgrade
         .max_message_size(protocol::HARD_MESSAGE_BYTES)
         .max_frame_size(protocol::HARD_MESSAGE_BYTES)
-        .on_upgrade(move |socket| session::run(socket, state))
+        .on_upgrade(move |socket| async move {
+            session::run(socket, state).await;
+            drop(guard);
+        })
+}
+
+/// Most WebSocket connections served at once; more are answered 503.
+pub const MAX_CONNECTIONS: usize = 64;
+
+/// One counted connection; the count drops with it.
+struct ConnectionGuard(Arc<std::sync::atomic::AtomicUsize>);
+
+impl ConnectionGuard {
+    fn take(count: &Arc<std::sync::atomic::AtomicUsize>) -> Option<Self> {
+        use std::sync::atomic::Ordering;
+        count
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < MAX_CONNECTIONS).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| Self(count.clone()))
+    }
+}
+
+impl Drop for ConnectionGuard {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, std::sync::atomic::Ordering::AcqRel);
+    }
 }
 
 /// The routes: the page, its script and style, and the WebSocket.

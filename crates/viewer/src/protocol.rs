@@ -400,6 +400,7 @@ mod tests {
             render_ms: 1.0,
             encode_ms: 2.0,
             isa: "scalar".into(),
+            warnings: vec!["w".into()],
             counters: Counters::default(),
         };
         let m = h.pack(b"abc");

@@ -6,7 +6,10 @@
 //!   pending slot, so the server never queues frames behind the user.
 //! - Frames go through a bounded channel to the writer: a slow client slows its own render loop, never
 //!   the server's memory.
-//! - Rendering runs on blocking threads (and the rayon pool), never on the async runtime's workers.
+//! - Rendering runs on blocking threads (and the rayon pool), never on the async runtime's workers, one
+//!   frame per render slot ([`crate::AppState`]'s semaphore, first come first served, as many as cores); a
+//!   connection's first frame takes a separate slot (one), so a new tab waits only behind other new tabs.
+//! - A client that does not take a message within [`SEND_TIMEOUT_S`] is disconnected.
 
 use crate::image;
 use crate::protocol::{ClientMsg, FrameHeader, ServerMsg, ViewReq};
@@ -29,6 +32,9 @@ pub const MAX_INTERACTIVE_STEP: f32 = 2.0;
 pub const RATE_PER_S: f64 = 120.0;
 /// Burst of messages allowed above the average.
 pub const RATE_BURST: f64 = 240.0;
+/// Longest a message to the client may wait to be sent, seconds: a client that stops reading is closed, and
+/// its renderer, caches and frames are freed.
+pub const SEND_TIMEOUT_S: f64 = 10.0;
 
 #[derive(Default)]
 struct Pending {
@@ -49,6 +55,8 @@ impl Pending {
 struct Shared {
     pending: Mutex<Pending>,
     notify: Notify,
+    /// Signalled once when the client has gone (a render loop waiting for a slot gives up).
+    gone: Notify,
 }
 
 /// Token bucket over incoming messages.
@@ -91,16 +99,21 @@ pub async fn run(socket: WebSocket, state: Arc<AppState>) {
     let (mut sink, mut stream) = socket.split();
     let (tx, mut rx) = mpsc::channel::<Message>(4);
     let writer = tokio::spawn(async move {
+        let timeout = Duration::from_secs_f64(SEND_TIMEOUT_S);
         while let Some(m) = rx.recv().await {
-            if sink.send(m).await.is_err() {
-                break;
+            // A client that stopped reading ends here: the channel closes, and with it the render loop.
+            match tokio::time::timeout(timeout, sink.send(m)).await {
+                Ok(Ok(())) => {}
+                _ => break,
             }
         }
-        let _ = sink.close().await;
+        drop(rx);
+        let _ = tokio::time::timeout(Duration::from_secs(1), sink.close()).await;
     });
     let shared = Arc::new(Shared {
         pending: Mutex::new(Pending::default()),
         notify: Notify::new(),
+        gone: Notify::new(),
     });
     let render = tokio::spawn(render_loop(state.clone(), shared.clone(), tx.clone()));
     let mut rate = Rate {
@@ -108,8 +121,13 @@ pub async fn run(socket: WebSocket, state: Arc<AppState>) {
         last: Instant::now(),
     };
     let mut last_rate_error = Instant::now() - Duration::from_secs(10);
-    while let Some(msg) = stream.next().await {
-        let Ok(msg) = msg else { break };
+    loop {
+        let msg = tokio::select! {
+            m = stream.next() => m,
+            // The writer gave up on this client: stop reading it too.
+            _ = tx.closed() => None,
+        };
+        let Some(Ok(msg)) = msg else { break };
         let body = match msg {
             Message::Text(t) => t,
             Message::Binary(_) => {
@@ -174,6 +192,7 @@ pub async fn run(socket: WebSocket, state: Arc<AppState>) {
     }
     shared.pending.lock().expect("pending").closed = true;
     shared.notify.notify_one();
+    shared.gone.notify_one();
     drop(tx);
     // The render loop ends after the frame in flight (if any); the writer when every sender is gone.
     let _ = render.await;
@@ -185,6 +204,12 @@ pub fn default_tf(loaded: &Loaded) -> TransferFunction {
     let mr = loaded.info.modality.as_deref() == Some("MR")
         || (loaded.info.modality.as_deref() != Some("CT") && loaded.info.value_range[0] >= 0.0);
     TransferFunction::preset(if mr { "mr-default" } else { "ct-bone" }).expect("preset exists")
+}
+
+/// A connection's renderer over a loaded scan, on the scan's shared pre-processing.
+fn renderer_of(loaded: &Loaded) -> Renderer {
+    Renderer::with_stats(loaded.volume.clone(), loaded.stats.clone())
+        .unwrap_or_else(|| Renderer::new(loaded.volume.clone()))
 }
 
 struct RenderState {
@@ -311,8 +336,12 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     if tx.send(text(&hello)).await.is_err() {
         return;
     }
-    let vol = loaded.volume.clone();
-    let Ok(renderer) = tokio::task::spawn_blocking(move || Renderer::new(vol)).await else {
+    let Ok(renderer) = tokio::task::spawn_blocking({
+        let l = loaded.clone();
+        move || renderer_of(&l)
+    })
+    .await
+    else {
         return;
     };
     let mut rs = RenderState {
@@ -326,6 +355,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     if tx.send(volume_msg(&rs)).await.is_err() {
         return;
     }
+    let mut first_frame = true;
     loop {
         // Wait for work; whatever arrived meanwhile is taken at once (latest wins).
         let p = loop {
@@ -343,9 +373,11 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
         if let Some(path) = p.open {
             match open(&state, &path, &tx).await {
                 Ok(loaded) => {
-                    let vol = loaded.volume.clone();
-                    let Ok(renderer) =
-                        tokio::task::spawn_blocking(move || Renderer::new(vol)).await
+                    let Ok(renderer) = tokio::task::spawn_blocking({
+                        let l = loaded.clone();
+                        move || renderer_of(&l)
+                    })
+                    .await
                     else {
                         return;
                     };
@@ -386,7 +418,25 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
             }
         }
         let Some(view) = p.view else { continue };
+        // One render slot per frame, taken in arrival order; a connection's first frame has a lane of its
+        // own, so that a new tab is not queued behind every other tab's frames.
+        let lane = if first_frame {
+            &state.first_frame_slots
+        } else {
+            &state.render_slots
+        };
+        let slot = tokio::select! {
+            s = lane.clone().acquire_owned() => s,
+            _ = shared.gone.notified() => return,
+        };
+        let Ok(slot) = slot else { return };
+        first_frame = false;
+        // A client that left while waiting for the slot gets no frame.
+        if shared.pending.lock().expect("pending").closed || tx.is_closed() {
+            return;
+        }
         let (back, packed) = tokio::task::spawn_blocking(move || {
+            let _slot = slot;
             let packed = render_frame(&mut rs, &view);
             (rs, packed)
         })

@@ -317,3 +317,40 @@ async fn issue12_error_replies_name_paths_relative_to_the_root() {
     assert!(!m.contains(abs.to_str().unwrap()), "an absolute path: {m}");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue12_warnings_reach_the_status_line() {
+    let Some(data) = brickcast_testing::data_dir() else {
+        return;
+    };
+    let addr = server("demo:32x32x32", Some(&data));
+    let mut ws = connect(addr).await;
+    until_text(&mut ws, "volume").await;
+    // A file without orientation: the volume's info and every frame say that identity was assumed, with the
+    // path relative to the root.
+    send(
+        &mut ws,
+        json!({"type": "open", "path": "vtk-headsq-raw/quarter.nhdr"}),
+    )
+    .await;
+    let (v, _) = until_text(&mut ws, "volume").await;
+    let w = v["info"]["warnings"][0]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(
+        w.contains("identity assumed") && w.starts_with("vtk-headsq-raw/quarter.nhdr"),
+        "{v}"
+    );
+    send(&mut ws, view(1, 0.0, 64, false)).await;
+    let (h, _, _) = until_frame(&mut ws, 1).await;
+    assert_eq!(h.warnings, vec![w.clone()]);
+    // A transfer function that shows nothing of the values 0..3926 of this scan.
+    let tf = json!({"name": "above", "units": "data", "opacity": [[5000, 0], [6000, 1]],
+        "color": [[5000, 1, 1, 1], [6000, 1, 1, 1]]});
+    send(&mut ws, json!({"type": "tf", "tf": tf})).await;
+    send(&mut ws, view(2, 0.0, 64, false)).await;
+    let (h, _, _) = until_frame(&mut ws, 2).await;
+    assert_eq!(h.warnings.len(), 2, "{:?}", h.warnings);
+    assert!(h.warnings[1].contains("zero opacity"), "{:?}", h.warnings);
+}
