@@ -95,6 +95,55 @@ pub struct Report {
     pub top_errors: Vec<(String, u64)>,
 }
 
+/// One target set up to take inputs one at a time, for an external fuzzer's loop (AFL++ through `cargo afl`:
+/// `crates/fuzz/afl`). Inputs are given to the reader as the first seed's file name (`x.dcm`, `x.nii`, …).
+pub struct Harness {
+    ctx: targets::Context,
+    seed: seeds::Seed,
+    dir: PathBuf,
+}
+
+impl Harness {
+    /// Sets up `target` with the seeds from `data` (their detached files written beside the input).
+    pub fn new(target: Target, data: &Path) -> anyhow::Result<Self> {
+        let seeds = seeds::seeds(target, data)?;
+        let dir = scratch_dir(target)?;
+        for s in &seeds {
+            for (name, bytes) in &s.companions {
+                std::fs::write(dir.join(name), bytes)?;
+            }
+        }
+        let ctx = targets::Context::new(target, &dir)?;
+        let seed = seeds.into_iter().next().context("no seeds")?;
+        Ok(Self { ctx, seed, dir })
+    }
+
+    /// Gives one input to the reader: `true` when accepted. A panic propagates (the external fuzzer's crash).
+    pub fn run(&mut self, input: &[u8]) -> bool {
+        matches!(self.ctx.run(&self.seed, input), Ok(Outcome::Accepted))
+    }
+
+    /// Writes the seeds of `target` whose file name is the harness's (what [`Harness::run`] reads them as)
+    /// into `dir`, for the external fuzzer's starting corpus; returns how many.
+    pub fn write_seeds(target: Target, data: &Path, dir: &Path) -> anyhow::Result<usize> {
+        let seeds = seeds::seeds(target, data)?;
+        let name = seeds.first().context("no seeds")?.name.clone();
+        std::fs::create_dir_all(dir)?;
+        let mut n = 0;
+        for (i, s) in seeds.iter().filter(|s| s.name == name).enumerate() {
+            std::fs::write(dir.join(format!("seed-{i}")), &s.bytes)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+impl Drop for Harness {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
 /// Runs one saved input (a crash, the slowest or the heaviest of a run) as the seed named `as_seed` of its
 /// target would run; returns the reader's answer (`Ok(None)` accepted, `Ok(Some(error))` refused), the heap it
 /// raised the peak by, and its seconds. A panic propagates.

@@ -56,3 +56,15 @@ fn issue12_fuzz_runs_are_reproducible() {
     assert_eq!((a.accepted, a.refused), (b.accepted, b.refused));
     assert_eq!(a.top_errors, b.top_errors);
 }
+
+#[test]
+fn issue12_afl_harness_reads_its_seeds() {
+    // The harness `crates/fuzz/afl` drives: its starting corpus is accepted, garbage is refused.
+    let Some(cfg) = config(1) else { return };
+    let dir = cfg.out.join("afl-seeds-nrrd");
+    let n = brickcast_fuzz::Harness::write_seeds(Target::Nrrd, &cfg.data, &dir).unwrap();
+    assert!(n >= 2, "{n} seeds");
+    let mut h = brickcast_fuzz::Harness::new(Target::Nrrd, &cfg.data).unwrap();
+    assert!(h.run(&std::fs::read(dir.join("seed-0")).unwrap()));
+    assert!(!h.run(b"NRRD0004\nsizes: 1e308\n\n"));
+}
