@@ -399,7 +399,12 @@ fn view(a: ViewCmd) -> Result<()> {
         if !bound.ip().is_loopback() {
             eprintln!("brickcast: warning: listening on {bound}, reachable from other machines");
         }
-        outln!("brickcast viewer: http://{bound}/  (Ctrl-C to stop)");
+        // Not `outln!`: a closed stdout must not stop the server.
+        use std::io::Write as _;
+        let _ = writeln!(
+            std::io::stdout(),
+            "brickcast viewer: http://{bound}/  (Ctrl-C to stop)"
+        );
     })
     .with_context(|| format!("serving on {addr}"))
 }

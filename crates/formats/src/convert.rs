@@ -93,47 +93,39 @@ impl SampleType {
     }
 }
 
-/// How raw samples become stored `u16`: `stored = round((raw - offset) * scale)`.
+/// How raw samples become stored `u16`: `stored = round((raw - offset) * scale)`, clamped to `0..=top`.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct StoragePlan {
     pub offset: f64,
     pub scale: f64,
+    /// The stored value of the range's top (+inf and anything above it are stored as this).
+    pub top: f64,
 }
 
 impl StoragePlan {
     /// Chooses the plan for samples in `[lo, hi]`: integers that fit keep their values (shifted when
     /// negative); wider ranges and floats are quantized to the full 16 bits.
     pub fn for_range(sample: SampleType, lo: f64, hi: f64) -> Self {
-        if !sample.is_float() && lo >= 0.0 && hi <= 65535.0 {
-            Self {
-                offset: 0.0,
-                scale: 1.0,
-            }
+        let (offset, scale) = if !sample.is_float() && lo >= 0.0 && hi <= 65535.0 {
+            (0.0, 1.0)
         } else if !sample.is_float() && hi - lo <= 65535.0 {
-            Self {
-                offset: lo,
-                scale: 1.0,
-            }
+            (lo, 1.0)
         } else if hi > lo {
-            Self {
-                offset: lo,
-                scale: 65535.0 / (hi - lo),
-            }
+            (lo, 65535.0 / (hi - lo))
         } else {
-            Self {
-                offset: lo,
-                scale: 1.0,
-            }
-        }
+            (lo, 1.0)
+        };
+        let top = ((hi - offset) * scale).round().clamp(0.0, 65535.0);
+        Self { offset, scale, top }
     }
-    /// The stored value of a raw sample (NaN maps to 0).
+    /// The stored value of a raw sample (NaN maps to 0, +inf to the top).
     #[inline]
     pub fn store(&self, raw: f64) -> u16 {
         let v = ((raw - self.offset) * self.scale).round();
         if v.is_nan() {
             0
         } else {
-            v.clamp(0.0, 65535.0) as u16
+            v.clamp(0.0, self.top) as u16
         }
     }
     /// The encoding of stored values given the file's `value = raw * slope + intercept`.

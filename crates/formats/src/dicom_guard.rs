@@ -24,6 +24,10 @@ struct Scan<'a> {
     ts: String,
     /// Byte offset and length of the top-level native PixelData value, when found.
     pixel: PixelSpan,
+    /// Still in the file meta group (group 0002, explicit little endian, only at the start of the file).
+    in_meta: bool,
+    /// Walking the elements after the pixel data: no meta group, and a second PixelData is an element like any.
+    trailer: bool,
 }
 
 /// Offset and length of a native PixelData value, bytes.
@@ -81,7 +85,10 @@ impl Scan<'_> {
             if pos + 8 > self.d.len() {
                 return Ok(Err(Stop::NeedMore));
             }
-            let meta = top && self.u16(pos, false) == 0x0002;
+            let meta = top && self.in_meta && self.u16(pos, false) == 0x0002;
+            if top && !meta {
+                self.in_meta = false;
+            }
             let (big, explicit) = if meta {
                 (false, true)
             } else {
@@ -122,15 +129,6 @@ impl Scan<'_> {
                 continue;
             }
             let (vr, len, header) = if explicit {
-                if pos + 12 > self.d.len() {
-                    // A long-VR header needs 12 bytes; past the end of the whole file it is cut off.
-                    if self.d.len() as u64 >= self.file_len {
-                        return Err(format!(
-                            "element at byte {pos} is cut off by the end of the file"
-                        ));
-                    }
-                    return Ok(Err(Stop::NeedMore));
-                }
                 let vr = [self.d[pos + 4], self.d[pos + 5]];
                 if !KNOWN_VRS.chunks(2).any(|k| k == vr) {
                     return Err(format!(
@@ -155,6 +153,15 @@ impl Scan<'_> {
                         | b"UV"
                 );
                 if long {
+                    if pos + 12 > self.d.len() {
+                        // A long-VR header needs 12 bytes; past the end of the whole file it is cut off.
+                        if self.d.len() as u64 >= self.file_len {
+                            return Err(format!(
+                                "element ({group:04X},{elem:04X}) at byte {pos} is cut off by the end of the file"
+                            ));
+                        }
+                        return Ok(Err(Stop::NeedMore));
+                    }
                     (vr, self.u32(pos + 8, big), 12)
                 } else {
                     (vr, self.u16(pos + 6, big) as u32, 8)
@@ -202,7 +209,7 @@ impl Scan<'_> {
                     "group length ({group:04X},0000) at byte {pos} is {len} bytes long, not 4"
                 ));
             }
-            let pixel = top && group == 0x7fe0 && elem == 0x0010;
+            let pixel = top && !self.trailer && group == 0x7fe0 && elem == 0x0010;
             if len == UNDEFINED {
                 // A sequence, or encapsulated pixel data, delimited by items.
                 match self.walk(start, None, depth + 1, false)? {
@@ -285,6 +292,8 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
             explicit: true,
             ts: String::new(),
             pixel: None,
+            in_meta: true,
+            trailer: false,
         };
         let r = s.walk(132, None, 0, true)?;
         Ok((r, s.pixel, s.big, s.explicit))
@@ -326,8 +335,10 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
                 file_len: t.len() as u64,
                 big,
                 explicit,
-                ts: "trailer".into(),
+                ts: String::new(),
                 pixel: None,
+                in_meta: false,
+                trailer: true,
             };
             // As a top level: it ends with the file. Whole, it cannot need more.
             let r = s

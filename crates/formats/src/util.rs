@@ -23,6 +23,8 @@ pub(crate) fn detached_path(
                 format!("`{name}` lies outside the folder scans may be read from"),
             ));
         }
+        // The path checked is the path read (a link swapped in afterwards cannot lead out).
+        return Ok(canon);
     }
     Ok(p)
 }

@@ -541,6 +541,23 @@ fn issue12_fuzz_crasher_element_after_the_pixel_data() {
 }
 
 #[test]
+fn issue12_second_pixel_data_after_the_pixel_data_is_checked_too() {
+    let _guard = serial();
+    // Found in review: the walk after the pixel data stopped at a second PixelData, so an element after it
+    // could declare any length. MR_small.dcm with a 0-length (7FE0,0010) and an OB of 2 GiB appended.
+    let Some(p) = data_path("pydicom-codec-samples/MR_small.dcm") else {
+        return;
+    };
+    let mut bad = std::fs::read(&p).unwrap();
+    bad.extend([0xe0, 0x7f, 0x10, 0x00, b'O', b'W', 0, 0, 0, 0, 0, 0]);
+    bad.extend([
+        0x09, 0x00, 0x00, 0x10, b'O', b'B', 0, 0, 0xff, 0xff, 0xff, 0x7f,
+    ]);
+    let e = refused_within_16_mib("second-pixel-data", "mr.dcm", &bad);
+    assert!(e.contains("(0009,1000)"), "{e}");
+}
+
+#[test]
 fn issue5_peak_memory_while_loading_stays_under_1_3x() {
     // Streaming readers: the heap never holds much more than the bricked volume itself.
     let _guard = serial();

@@ -523,6 +523,16 @@ fn issue12_non_finite_voxels_are_counted_and_keep_the_range_finite() {
         "{:?}",
         r.warnings
     );
+    // A single finite value and +inf: the range stays that value (+inf is stored at its top, not 65535 above).
+    let mut v = [5.0f32; 64];
+    v[9] = f32::INFINITY;
+    let (vol, r) = raw_f32("flatinf", [4, 4, 4], &v);
+    assert_eq!(vol.value_range(), (5.0, 5.0));
+    assert!(
+        r.warnings.iter().any(|w| w.contains("1 +inf")),
+        "{:?}",
+        r.warnings
+    );
 }
 
 #[test]
