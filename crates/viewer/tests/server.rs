@@ -217,9 +217,7 @@ async fn opens_a_real_dicom_series_under_the_root_with_progress() {
     let Some(data) = brickcast_testing::data_dir() else {
         return;
     };
-    let addr = server("demo:32x32x32", Some(&data));
-    let mut ws = connect(addr).await;
-    until_text(&mut ws, "volume").await;
+    let mut ws = connected_under(&data).await;
     send(
         &mut ws,
         json!({"type": "list", "dir": "lidc-chest-ct-dicom"}),
@@ -323,9 +321,7 @@ async fn issue12_warnings_reach_the_status_line() {
     let Some(data) = brickcast_testing::data_dir() else {
         return;
     };
-    let addr = server("demo:32x32x32", Some(&data));
-    let mut ws = connect(addr).await;
-    until_text(&mut ws, "volume").await;
+    let mut ws = connected_under(&data).await;
     // A file without orientation: the volume's info and every frame say that identity was assumed, with the
     // path relative to the root.
     send(

@@ -26,6 +26,13 @@ pub fn server(demo: &str, root: Option<&Path>) -> SocketAddr {
     brickcast_viewer::spawn("127.0.0.1:0".parse().unwrap(), state).unwrap()
 }
 
+/// A connection to a server over a small phantom with `root` to open scans from, past its first volume message.
+pub async fn connected_under(root: &Path) -> Ws {
+    let mut ws = connect(server("demo:32x32x32", Some(root))).await;
+    until_text(&mut ws, "volume").await;
+    ws
+}
+
 pub async fn connect(addr: SocketAddr) -> Ws {
     let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
         .await
