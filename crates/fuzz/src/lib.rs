@@ -389,8 +389,11 @@ fn scratch_dir(target: Target) -> std::io::Result<PathBuf> {
     } else {
         std::env::temp_dir()
     };
+    // Unique per run: runs of one process (the tests) may be under way at once.
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let d = base.join(format!(
-        "brickcast-fuzz-{}-{}",
+        "brickcast-fuzz-{}-{n}-{}",
         std::process::id(),
         target.name()
     ));

@@ -252,7 +252,12 @@ fn load(p: &Path, opts: &ReadOptions) -> Outcome {
                 m.push_str(&c.to_string());
                 src = c.source();
             }
-            Outcome::Refused(m.replace(s.as_ref(), "INPUT"))
+            // Named without the run's scratch folder, so that runs compare (detached files name it too).
+            let dir = p
+                .parent()
+                .map(|d| d.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            Outcome::Refused(m.replace(s.as_ref(), "INPUT").replace(&dir, "DIR"))
         }
     }
 }
