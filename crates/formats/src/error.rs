@@ -69,6 +69,19 @@ pub enum FormatError {
 }
 
 impl FormatError {
+    /// The error and its causes on one line, `: `-separated (which file, which field, and why), as the
+    /// command line prints it with `{:#}`.
+    pub fn chain(&self) -> String {
+        let mut s = self.to_string();
+        let mut src = std::error::Error::source(self);
+        while let Some(c) = src {
+            s.push_str(": ");
+            s.push_str(&c.to_string());
+            src = c.source();
+        }
+        s
+    }
+
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         Self::Io {
             path: path.to_path_buf(),

@@ -108,11 +108,7 @@ impl Harness {
     pub fn new(target: Target, data: &Path) -> anyhow::Result<Self> {
         let seeds = seeds::seeds(target, data)?;
         let dir = scratch_dir(target)?;
-        for s in &seeds {
-            for (name, bytes) in &s.companions {
-                std::fs::write(dir.join(name), bytes)?;
-            }
-        }
+        write_companions(&seeds, &dir)?;
         let ctx = targets::Context::new(target, &dir)?;
         let seed = seeds.into_iter().next().context("no seeds")?;
         Ok(Self { ctx, seed, dir })
@@ -120,7 +116,16 @@ impl Harness {
 
     /// Gives one input to the reader: `true` when accepted. A panic propagates (the external fuzzer's crash).
     pub fn run(&mut self, input: &[u8]) -> bool {
-        matches!(self.ctx.run(&self.seed, input), Ok(Outcome::Accepted))
+        matches!(self.answer(input), Ok(None))
+    }
+
+    /// The reader's answer to one input: `Ok(None)` accepted, `Ok(Some(error))` refused; `Err` when the
+    /// harness itself failed (its scratch folder). A panic propagates.
+    pub fn answer(&mut self, input: &[u8]) -> anyhow::Result<Option<String>> {
+        Ok(match self.ctx.run(&self.seed, input)? {
+            Outcome::Accepted => None,
+            Outcome::Refused(e) => Some(e),
+        })
     }
 
     /// Writes the seeds of `target` whose file name is the harness's (what [`Harness::run`] reads them as)
@@ -152,30 +157,13 @@ pub fn replay(
     cfg: &Config,
     input: &[u8],
 ) -> anyhow::Result<(Option<String>, usize, f64)> {
-    let seeds = seeds::seeds(target, &cfg.data)?;
-    let seed = seeds.first().context("no seeds")?;
-    let dir = scratch_dir(target)?;
-    for s in &seeds {
-        for (name, bytes) in &s.companions {
-            std::fs::write(dir.join(name), bytes)?;
-        }
-    }
-    let mut ctx = targets::Context::new(target, &dir)?;
+    let mut h = Harness::new(target, &cfg.data)?;
     alloc::reset_peak();
     let live = alloc::live();
     let t = Instant::now();
-    let out = ctx.run(seed, input)?;
+    let answer = h.answer(input)?;
     let dt = t.elapsed().as_secs_f64();
-    let raised = alloc::peak().saturating_sub(live);
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok((
-        match out {
-            Outcome::Accepted => None,
-            Outcome::Refused(e) => Some(e),
-        },
-        raised,
-        dt,
-    ))
+    Ok((answer, alloc::peak().saturating_sub(live), dt))
 }
 
 /// What one input did.
@@ -258,21 +246,21 @@ pub fn run(target: Target, cfg: &Config) -> anyhow::Result<Report> {
             heaviest = Some(r.heaviest);
         }
     }
-    if let Some((t, bytes)) = slowest {
+    // The run's extreme inputs, saved for `--replay`.
+    let save = |kind: &str, bytes: &[u8]| -> std::io::Result<PathBuf> {
         let f = cfg
             .out
-            .join(format!("slowest-{}.{}", target.name(), target.extension()));
+            .join(format!("{kind}-{}.{}", target.name(), target.extension()));
         std::fs::write(&f, bytes)?;
+        Ok(f)
+    };
+    if let Some((t, bytes)) = slowest {
         report.slowest_s = t;
-        report.slowest_file = Some(f);
+        report.slowest_file = Some(save("slowest", &bytes)?);
     }
     if let Some((b, bytes)) = heaviest {
-        let f = cfg
-            .out
-            .join(format!("heaviest-{}.{}", target.name(), target.extension()));
-        std::fs::write(&f, bytes)?;
         report.heaviest_bytes = b;
-        report.heaviest_file = Some(f);
+        report.heaviest_file = Some(save("heaviest", &bytes)?);
     }
     let mut top: Vec<(String, u64)> = errors.into_iter().collect();
     top.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -304,11 +292,7 @@ fn worker(
 ) -> anyhow::Result<WorkerResult> {
     std::fs::create_dir_all(dir)?;
     let mut ctx = targets::Context::new(target, dir)?;
-    for s in seeds {
-        for (name, bytes) in &s.companions {
-            std::fs::write(dir.join(name), bytes)?;
-        }
-    }
+    write_companions(seeds, dir)?;
     let mut rng =
         mutate::Rng::new(cfg.seed ^ (0x5851_f42d_4c95_7f2d_u64.wrapping_mul(w as u64 + 1)));
     let mut input = Vec::new();
@@ -380,6 +364,16 @@ fn worker(
 thread_local! {
     /// The last panic's message and location on this thread (set by the run's panic hook).
     static LAST_PANIC: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Writes the seeds' detached files (an `.nhdr`'s slices, an `.mhd`'s data) into `dir`, beside the inputs.
+fn write_companions(seeds: &[seeds::Seed], dir: &Path) -> std::io::Result<()> {
+    for s in seeds {
+        for (name, bytes) in &s.companions {
+            std::fs::write(dir.join(name), bytes)?;
+        }
+    }
+    Ok(())
 }
 
 /// A RAM-backed scratch folder for the inputs (`/dev/shm` when there is one).

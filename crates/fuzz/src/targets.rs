@@ -245,13 +245,7 @@ fn load(p: &Path, opts: &ReadOptions) -> Outcome {
         Ok(_) => Outcome::Accepted,
         Err(e) => {
             // The whole chain, as the command line prints it.
-            let mut m = e.to_string();
-            let mut src = std::error::Error::source(&e);
-            while let Some(c) = src {
-                m.push_str(": ");
-                m.push_str(&c.to_string());
-                src = c.source();
-            }
+            let m = e.chain();
             // Named without the run's scratch folder, so that runs compare (detached files name it too).
             let dir = p
                 .parent()

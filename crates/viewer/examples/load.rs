@@ -80,6 +80,20 @@ struct Counts {
     closed_by_server: AtomicU64,
 }
 
+/// A connection of one kind of client, counted; after a failed attempt it waits 100 ms (no busy retry).
+async fn connect_counted(addr: std::net::SocketAddr, c: &Counts) -> Option<Ws> {
+    match connect(addr).await {
+        Some(ws) => {
+            c.connections.fetch_add(1, Ordering::Relaxed);
+            Some(ws)
+        }
+        None => {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            None
+        }
+    }
+}
+
 /// Waits for the frame answering `id`; `None` when the connection ends first or after 60 s.
 async fn frame(ws: &mut Ws, id: u64) -> Option<()> {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
@@ -99,11 +113,9 @@ async fn frame(ws: &mut Ws, id: u64) -> Option<()> {
 
 async fn rotator(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
     while Instant::now() < end {
-        let Some(ws) = connect(addr).await else {
-            tokio::time::sleep(Duration::from_millis(100)).await;
+        let Some(ws) = connect_counted(addr, &c).await else {
             continue;
         };
-        c.connections.fetch_add(1, Ordering::Relaxed);
         let (mut tx, mut rx) = ws.split();
         let c2 = c.clone();
         let reader = tokio::spawn(async move {
@@ -131,10 +143,9 @@ async fn rotator(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
 async fn disconnector(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>, seed: u64) {
     let mut s = seed | 1;
     while Instant::now() < end {
-        let Some(mut ws) = connect(addr).await else {
+        let Some(mut ws) = connect_counted(addr, &c).await else {
             continue;
         };
-        c.connections.fetch_add(1, Ordering::Relaxed);
         let _ = ws.send(view(1, s as f64 % 360.0, 512, false)).await;
         // Gone while the frame renders: 5 to 200 ms later, without a close handshake.
         s ^= s << 13;
@@ -147,10 +158,9 @@ async fn disconnector(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>, 
 
 async fn non_reader(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
     while Instant::now() < end {
-        let Some(mut ws) = connect(addr).await else {
+        let Some(mut ws) = connect_counted(addr, &c).await else {
             continue;
         };
-        c.connections.fetch_add(1, Ordering::Relaxed);
         let mut id = 0;
         let mut tick = tokio::time::interval(Duration::from_micros(16_667));
         // Sends and never reads: the server's writes back up until it gives up on this client.
@@ -180,10 +190,9 @@ async fn abuser(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
     let huge = "x".repeat(2 << 20);
     let mut round = 0u64;
     while Instant::now() < end {
-        let Some(mut ws) = connect(addr).await else {
+        let Some(mut ws) = connect_counted(addr, &c).await else {
             continue;
         };
-        c.connections.fetch_add(1, Ordering::Relaxed);
         round += 1;
         let msgs: Vec<Message> = match round % 3 {
             // Over the hard limit: the server closes the connection.
@@ -213,10 +222,9 @@ async fn abuser(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
 
 async fn still(addr: std::net::SocketAddr, end: Instant, c: Arc<Counts>) {
     while Instant::now() < end {
-        let Some(mut ws) = connect(addr).await else {
+        let Some(mut ws) = connect_counted(addr, &c).await else {
             continue;
         };
-        c.connections.fetch_add(1, Ordering::Relaxed);
         let mut id = 0;
         while Instant::now() < end {
             id += 1;

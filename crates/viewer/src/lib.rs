@@ -143,13 +143,7 @@ impl AppState {
         let (vol, report) =
             brickcast_formats::load(input, &opts, progress).map_err(|e: FormatError| {
                 // The full chain: which file, which field, and the cause.
-                let mut s = e.to_string();
-                let mut src = std::error::Error::source(&e);
-                while let Some(c) = src {
-                    s.push_str(": ");
-                    s.push_str(&c.to_string());
-                    src = c.source();
-                }
+                let s = e.chain();
                 // Only paths relative to the root reach the page.
                 match &self.root {
                     Some(root) => root.redact(&s),
