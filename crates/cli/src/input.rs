@@ -175,6 +175,8 @@ pub(crate) fn raw_read_seconds(input: &str) -> Option<f64> {
 pub(crate) struct InfoOut {
     pub input: String,
     pub format: String,
+    /// A DICOM series' transfer syntax (UID and name).
+    pub transfer_syntax: Option<brickcast_formats::TransferSyntax>,
     pub modality: Option<String>,
     pub description: Option<String>,
     pub dims: [usize; 3],
@@ -222,6 +224,7 @@ pub(crate) fn describe(
     InfoOut {
         input: String::new(),
         format: r.format.clone(),
+        transfer_syntax: r.transfer_syntax.clone(),
         modality: vol.metadata.modality.clone(),
         description: vol.metadata.description.clone(),
         dims: vol.dims(),
@@ -260,6 +263,9 @@ pub(crate) fn describe(
 
 pub(crate) fn print_info(o: &InfoOut) {
     outln!("format          {}", o.format);
+    if let Some(ts) = &o.transfer_syntax {
+        outln!("transfer syntax {} ({})", ts.uid, ts.name);
+    }
     if let Some(m) = &o.modality {
         outln!("modality        {m}");
     }

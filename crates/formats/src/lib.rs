@@ -8,7 +8,6 @@
 
 mod convert;
 mod dicom;
-mod dicom_guard;
 mod error;
 mod metaimage;
 mod nifti;
@@ -20,6 +19,7 @@ mod write;
 
 use brickcast_volume::Volume;
 pub use convert::SampleType;
+pub use dicom::TransferSyntax;
 pub use error::FormatError;
 use std::path::{Path, PathBuf};
 pub use write::{write, write_type, WriteType};
@@ -100,6 +100,8 @@ pub struct LoadReport {
     pub series: Vec<SeriesInfo>,
     /// Index of the chosen series in `series`.
     pub chosen_series: Option<usize>,
+    /// The transfer syntax of a DICOM series (of its first slice); `None` for other formats.
+    pub transfer_syntax: Option<TransferSyntax>,
     /// Things the user should know (resampling applied, gaps, ...).
     pub notes: Vec<String>,
     /// Surprises the user must be told about, on stderr and in the viewer's status: an orientation that was

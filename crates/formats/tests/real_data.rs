@@ -5,6 +5,9 @@ use brickcast_testing::data_path;
 use brickcast_volume::Volume;
 use std::path::{Path, PathBuf};
 
+mod common;
+use common::TempDir;
+
 fn open(rel: &str) -> Option<(Volume, LoadReport)> {
     let p = data_path(rel)?;
     Some(
@@ -202,44 +205,9 @@ fn metaimage_zlib_with_direction_matrix() {
     assert!(close(m[1][3], 360.0, 1e-6));
 }
 
-/// A temporary folder removed on drop.
-struct TempDir(PathBuf);
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("brickcast-test-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Self(p)
-    }
-}
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// The LIDC slice files in slice order (by ImagePositionPatient z, read here independently of the loader).
 fn lidc_files() -> Option<Vec<PathBuf>> {
-    let d = data_path("lidc-chest-ct-dicom/dicom")?;
-    let mut v: Vec<(f64, PathBuf)> = std::fs::read_dir(d)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "dcm"))
-        .map(|p| {
-            let o = dicom_object::OpenFileOptions::new()
-                .read_until(dicom_dictionary_std::tags::PIXEL_DATA)
-                .open_file(&p)
-                .unwrap();
-            let ipp = o
-                .element(dicom_dictionary_std::tags::IMAGE_POSITION_PATIENT)
-                .unwrap()
-                .to_multi_float64()
-                .unwrap();
-            (ipp[2], p)
-        })
-        .collect();
-    v.sort_by(|a, b| a.0.total_cmp(&b.0));
-    Some(v.into_iter().map(|x| x.1).collect())
+    Some(common::lidc_sorted()?.into_iter().map(|x| x.1).collect())
 }
 
 fn load_dir(d: &Path, opts: &ReadOptions) -> Result<(Volume, LoadReport), FormatError> {

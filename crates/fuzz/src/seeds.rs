@@ -152,6 +152,11 @@ pub(crate) fn seeds(target: Target, data: &Path) -> Result<Vec<Seed>> {
                 "rtdose.dcm",
                 "MR_small_RLE.dcm",
                 "693_J2KI.dcm",
+                // Issue #13: every codec's codestream is mutated too (a quarter of the edits land past the
+                // header, in the fragments).
+                "MR_small_jp2klossless.dcm",
+                "MR_small_jpeg_ls_lossless.dcm",
+                "rtdose_rle.dcm",
             ] {
                 let b = read(data, &format!("pydicom-codec-samples/{f}"))?;
                 v.push(seed("x.dcm", b, 4096, Layout::Binary));

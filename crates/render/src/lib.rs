@@ -155,6 +155,15 @@ impl Image {
             .flat_map(|p| [q(p[0]), q(p[1]), q(p[2])])
             .collect()
     }
+    /// True when the two float images agree bit for bit (and so in every 8-bit value too).
+    pub fn bit_identical(&self, o: &Image) -> bool {
+        (self.width, self.height) == (o.width, o.height)
+            && self
+                .pixels
+                .iter()
+                .zip(&o.pixels)
+                .all(|(p, q)| p.map(f32::to_bits) == q.map(f32::to_bits))
+    }
     /// Largest difference between two images' 8-bit channels.
     pub fn max_diff_u8(&self, o: &Image) -> u8 {
         self.to_rgba8()

@@ -6,20 +6,11 @@
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, GradientFilter, Image, Isa, RenderRequest, Renderer, Skip, Zoom,
+    Camera, GradientCache, GradientFilter, Isa, RenderRequest, Renderer, Skip, Zoom,
 };
 use brickcast_volume::Volume;
 
 const SIZE: u32 = 96;
-
-/// True when the two float images agree bit for bit (and so in every 8-bit value too).
-fn bit_identical(a: &Image, b: &Image) -> bool {
-    a.pixels.len() == b.pixels.len()
-        && a.pixels
-            .iter()
-            .zip(&b.pixels)
-            .all(|(p, q)| p.map(f32::to_bits) == q.map(f32::to_bits))
-}
 
 /// The instruction sets this CPU has; the others are reported as skipped.
 fn isas() -> Vec<Isa> {
@@ -101,7 +92,7 @@ fn check_volume(name: &str, vol: &Volume, filters: &[GradientFilter]) {
                                 );
                                 assert_eq!(f.isa, isa);
                                 assert!(
-                                    bit_identical(&f.image, &reference.image),
+                                    f.image.bit_identical(&reference.image),
                                     "{name} {tf_name} {classification:?} view {vi} {isa:?} {skip:?} {gradient_cache:?} {threads} threads: differs from the reference (max 8-bit difference {})",
                                     f.image.max_diff_u8(&reference.image)
                                 );
@@ -261,7 +252,7 @@ fn issue2_other_steps_match_reference() {
                                 },
                             );
                             assert!(
-                                bit_identical(&f.image, &reference.image),
+                                f.image.bit_identical(&reference.image),
                                 "{name} {tf_name} step {step} view {ci} {isa:?} {skip:?}: differs from the reference (max 8-bit difference {})",
                                 f.image.max_diff_u8(&reference.image)
                             );

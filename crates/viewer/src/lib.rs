@@ -50,6 +50,7 @@ impl Loaded {
         let info = VolumeInfo {
             name: name.into(),
             format: report.format.clone(),
+            transfer_syntax: report.transfer_syntax.as_ref().map(|t| t.name.clone()),
             dims: volume.dims(),
             spacing: volume.spacing(),
             modality: volume.metadata.modality.clone(),

@@ -184,6 +184,9 @@ pub struct VolumeInfo {
     pub name: String,
     /// Format of the file.
     pub format: String,
+    /// A DICOM series' transfer syntax, by name (`JPEG-LS Lossless Image Compression`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transfer_syntax: Option<String>,
     /// Voxels per axis.
     pub dims: [usize; 3],
     /// mm.

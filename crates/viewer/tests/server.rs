@@ -246,6 +246,39 @@ async fn opens_a_real_dicom_series_under_the_root_with_progress() {
     assert!(h.counters.samples_visible > 0);
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue13_open_lists_and_opens_compressed_series() {
+    let Some(data) = brickcast_testing::data_dir() else {
+        return;
+    };
+    let mut ws = connected_under(&data).await;
+    send(
+        &mut ws,
+        json!({"type": "list", "dir": "lidc-chest-ct-compressed-dicom"}),
+    )
+    .await;
+    let (l, _) = until_text(&mut ws, "listing").await;
+    let dicom: Vec<String> = l["entries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "dicom")
+        .map(|e| e["path"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(dicom.len(), 3, "{l}");
+    for (k, path) in dicom.iter().enumerate() {
+        send(&mut ws, json!({"type": "open", "path": path})).await;
+        let (v, _) = until_text(&mut ws, "volume").await;
+        assert_eq!(v["info"]["dims"], json!([512, 512, 64]), "{path}");
+        let ts = v["info"]["transfer_syntax"].as_str().unwrap_or_default();
+        assert!(ts.contains("JPEG") || ts.contains("RLE"), "{path}: {ts}");
+        let seq = 10 + k as u64;
+        send(&mut ws, view(seq, 30.0, 96, false)).await;
+        let (h, _, _) = until_frame(&mut ws, seq).await;
+        assert!(h.counters.samples_visible > 0, "{path}");
+    }
+}
+
 /// A WebSocket handshake to `addr` with the given `Host` and `Origin` headers; the HTTP status it got.
 async fn handshake_status(addr: std::net::SocketAddr, host: &str, origin: Option<&str>) -> u16 {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;

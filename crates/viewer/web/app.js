@@ -78,7 +78,7 @@ function onText(m) {
 function showInfo(i) {
   const f = (v) => (Math.round(v * 1000) / 1000).toString();
   $('info').textContent =
-    `${i.name} (${i.format})\n${i.dims.join(' × ')} voxels, ${i.spacing.map(f).join(' × ')} mm\n` +
+    `${i.name} (${i.format}${i.transfer_syntax ? ', ' + i.transfer_syntax : ''})\n${i.dims.join(' × ')} voxels, ${i.spacing.map(f).join(' × ')} mm\n` +
     `${i.modality || 'modality unknown'}${i.description ? ' — ' + i.description : ''}\n` +
     `values ${f(i.value_range[0])} … ${f(i.value_range[1])}, ${(i.bytes / 1048576).toFixed(0)} MiB`;
 }

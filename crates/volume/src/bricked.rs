@@ -153,8 +153,8 @@ impl BrickedVolumeBuilder {
         Some(&mut self.data[i * BRICK_VOXELS..(i + 1) * BRICK_VOXELS])
     }
 
-    /// Fills every slice by calling `fill` once per slice, in parallel over layers of 32 slices. The first
-    /// error stops the fill and is returned.
+    /// Fills every slice by calling `fill` once per slice, in parallel over layers of 32 slices (over the slices
+    /// of a layer when there are fewer layers than threads). The first error stops the fill and is returned.
     pub fn fill_slices<E, F>(&mut self, fill: F) -> Result<(), E>
     where
         E: Send,
@@ -162,6 +162,40 @@ impl BrickedVolumeBuilder {
     {
         let (dims, counts) = (self.dims, self.brick_counts);
         let layer_len = counts[0] * counts[1] * BRICK_VOXELS;
+        let threads = rayon::current_num_threads();
+        if counts[2] < threads {
+            // Fewer layers than threads (a thin volume: 20 compressed slices are one layer): the slices of each
+            // layer are filled in parallel, `threads` at a time, so scratch stays at `threads` slices.
+            let plane = dims[0] * dims[1];
+            let mut group = vec![vec![0u16; plane]; threads];
+            for (layer, chunk) in self.data.chunks_mut(layer_len).enumerate() {
+                let z0 = layer * BRICK;
+                let zn = BRICK.min(dims[2] - z0);
+                for g0 in (0..zn).step_by(threads) {
+                    let k = threads.min(zn - g0);
+                    group[..k]
+                        .par_iter_mut()
+                        .enumerate()
+                        .try_for_each(|(i, slice)| {
+                            slice.fill(0);
+                            fill(SliceWriter {
+                                z: z0 + g0 + i,
+                                values: slice,
+                            })
+                        })?;
+                    for (i, slice) in group[..k].iter().enumerate() {
+                        scatter_slice(
+                            chunk,
+                            g0 + i,
+                            slice,
+                            [dims[0], dims[1]],
+                            [counts[0], counts[1]],
+                        );
+                    }
+                }
+            }
+            return Ok(());
+        }
         self.data
             .par_chunks_mut(layer_len)
             .enumerate()

@@ -23,21 +23,38 @@ struct Scan<'a> {
     explicit: bool,
     ts: String,
     /// Byte offset and length of the top-level native PixelData value, when found.
-    pixel: PixelSpan,
+    pixel: Option<(u64, u32)>,
     /// Still in the file meta group (group 0002, explicit little endian, only at the start of the file).
     in_meta: bool,
     /// Walking the elements after the pixel data: no meta group, and a second PixelData is an element like any.
     trailer: bool,
 }
 
-/// Offset and length of a native PixelData value, bytes.
-pub(crate) type PixelSpan = Option<(u64, u32)>;
+/// Where a file's pixel data lie, as the pre-scan found them (byte offsets in the file).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) enum PixelData {
+    /// A native (defined-length) PixelData value.
+    Native { at: u64, len: u32 },
+    /// Encapsulated pixel data: the basic offset table's entries and every fragment's value (offset, length).
+    Encapsulated {
+        offsets: Vec<u32>,
+        fragments: Vec<(u64, u32)>,
+    },
+}
+
+/// The pixel data of a file, when the pre-scan found them (not in a deflated data set).
+pub(crate) type PixelSpan = Option<PixelData>;
+
+/// Most fragments accepted in one file's encapsulated pixel data.
+const MAX_FRAGMENTS: usize = 1 << 20;
 
 enum Stop {
     /// Reached the pixel data (or the end of what needs checking).
     Done,
     /// The buffer ended before the structure did: read the whole file and rescan.
     NeedMore,
+    /// Reached encapsulated pixel data whose first item starts at this byte.
+    Encapsulated(u64),
 }
 
 impl Scan<'_> {
@@ -210,14 +227,16 @@ impl Scan<'_> {
                 ));
             }
             let pixel = top && !self.trailer && group == 0x7fe0 && elem == 0x0010;
+            if pixel && len == UNDEFINED {
+                // Encapsulated: items of compressed fragments, never elements (a JPEG 2000 codestream read as
+                // elements was "unknown VR"). Their headers are walked in the file by `fragments`.
+                return Ok(Err(Stop::Encapsulated(start as u64)));
+            }
             if len == UNDEFINED {
-                // A sequence, or encapsulated pixel data, delimited by items.
+                // A sequence delimited by items.
                 match self.walk(start, None, depth + 1, false)? {
                     Ok(p) => pos = p,
                     Err(s) => return Ok(Err(s)),
-                }
-                if pixel {
-                    return Ok(Err(Stop::Done));
                 }
                 continue;
             }
@@ -269,9 +288,9 @@ fn implicit_vr(group: u16, elem: u16) -> [u8; 2] {
     }
 }
 
-/// Checks that `path` looks like a DICOM file whose declared lengths all fit in it; returns the byte offset
-/// and length of its native (defined-length) PixelData value when there is one.
-pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
+/// Checks that `path` looks like a DICOM file whose declared lengths all fit in it; returns where its pixel
+/// data lie (native or encapsulated) and the transfer syntax UID of its meta group.
+pub(crate) fn check(path: &Path) -> Result<(PixelSpan, String), String> {
     let mut f = std::fs::File::open(path).map_err(|e| format!("cannot open: {e}"))?;
     let file_len = f.metadata().map_err(|e| format!("cannot stat: {e}"))?.len();
     let mut head = Vec::with_capacity(HEAD_BYTES.min(file_len as usize));
@@ -282,8 +301,8 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
     if head.len() < 132 || &head[128..132] != b"DICM" {
         return Err("not a DICOM file (no DICM preamble)".into());
     }
-    // The scan's result, the pixel data span, and the data set's encoding (big endian, explicit VR).
-    type Scanned = (Result<usize, Stop>, PixelSpan, bool, bool);
+    // The scan's result, the native pixel data span, and the data set's encoding (big endian, explicit VR).
+    type Scanned = (Result<usize, Stop>, Option<(u64, u32)>, bool, bool, String);
     let run = |d: &[u8]| -> Result<Scanned, String> {
         let mut s = Scan {
             d,
@@ -296,9 +315,9 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
             trailer: false,
         };
         let r = s.walk(132, None, 0, true)?;
-        Ok((r, s.pixel, s.big, s.explicit))
+        Ok((r, s.pixel, s.big, s.explicit, s.ts))
     };
-    let (pixel, big, explicit) = match run(&head)? {
+    let (r, native, big, explicit, ts) = match run(&head)? {
         (Err(Stop::NeedMore), ..) => {
             let all = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
             match run(&all)? {
@@ -306,50 +325,131 @@ pub(crate) fn check(path: &Path) -> Result<PixelSpan, String> {
                 (Err(Stop::NeedMore), ..) => {
                     return Err("the element structure runs past the end of the file".into())
                 }
-                (_, pixel, big, explicit) => (pixel, big, explicit),
+                s => s,
             }
         }
-        (_, pixel, big, explicit) => (pixel, big, explicit),
+        s => s,
+    };
+    let (pixel, end) = match (r, native) {
+        (Err(Stop::Encapsulated(first)), _) => {
+            let (p, end) = fragments(&mut f, first, file_len, big)?;
+            (Some(p), end)
+        }
+        (_, Some((at, len))) => (Some(PixelData::Native { at, len }), at + len as u64),
+        _ => (None, file_len),
     };
     // Elements after the pixel data are parsed too (dicom-rs reads on past it when the data set is out of
     // order): their lengths must fit as well.
-    if let Some((at, len)) = pixel {
-        let end = at + len as u64;
-        if end < file_len {
-            let trailer = file_len - end;
-            if trailer > MAX_TRAILER_BYTES {
-                return Err(format!(
-                    "{trailer} bytes after the pixel data (at most {MAX_TRAILER_BYTES} are accepted)"
-                ));
-            }
-            use std::io::{Seek, SeekFrom};
-            f.seek(SeekFrom::Start(end))
-                .map_err(|e| format!("cannot seek: {e}"))?;
-            let mut t = Vec::with_capacity(trailer as usize);
-            (&mut f)
-                .take(trailer)
-                .read_to_end(&mut t)
-                .map_err(|e| format!("cannot read: {e}"))?;
-            let mut s = Scan {
-                d: &t,
-                file_len: t.len() as u64,
-                big,
-                explicit,
-                ts: String::new(),
-                pixel: None,
-                in_meta: false,
-                trailer: true,
-            };
-            // As a top level: it ends with the file. Whole, it cannot need more.
-            let r = s
-                .walk(0, None, 0, true)
-                .map_err(|e| format!("after the pixel data (byte {end} on): {e}"))?;
-            if let Err(Stop::NeedMore) = r {
-                return Err(
-                    "the elements after the pixel data run past the end of the file".into(),
-                );
-            }
+    if end < file_len {
+        let trailer = file_len - end;
+        if trailer > MAX_TRAILER_BYTES {
+            return Err(format!(
+                "{trailer} bytes after the pixel data (at most {MAX_TRAILER_BYTES} are accepted)"
+            ));
+        }
+        use std::io::{Seek, SeekFrom};
+        f.seek(SeekFrom::Start(end))
+            .map_err(|e| format!("cannot seek: {e}"))?;
+        let mut t = Vec::with_capacity(trailer as usize);
+        (&mut f)
+            .take(trailer)
+            .read_to_end(&mut t)
+            .map_err(|e| format!("cannot read: {e}"))?;
+        let mut s = Scan {
+            d: &t,
+            file_len: t.len() as u64,
+            big,
+            explicit,
+            ts: String::new(),
+            pixel: None,
+            in_meta: false,
+            trailer: true,
+        };
+        // As a top level: it ends with the file. Whole, it cannot need more.
+        let r = s
+            .walk(0, None, 0, true)
+            .map_err(|e| format!("after the pixel data (byte {end} on): {e}"))?;
+        if let Err(Stop::NeedMore) = r {
+            return Err("the elements after the pixel data run past the end of the file".into());
         }
     }
-    Ok(pixel)
+    Ok((pixel, ts))
+}
+
+/// Walks the items of encapsulated pixel data from byte `at` (the first item: the basic offset table) to the
+/// sequence delimiter, reading only their 8-byte headers; returns the table, the fragments and the byte after
+/// the delimiter.
+fn fragments(
+    f: &mut std::fs::File,
+    mut at: u64,
+    file_len: u64,
+    big: bool,
+) -> Result<(PixelData, u64), String> {
+    use std::io::{Seek, SeekFrom};
+    let mut read = |pos: u64, buf: &mut [u8]| -> Result<(), String> {
+        f.seek(SeekFrom::Start(pos))
+            .and_then(|_| f.read_exact(buf))
+            .map_err(|e| format!("encapsulated pixel data: cannot read byte {pos}: {e}"))
+    };
+    let word = |b: &[u8]| {
+        let a = [b[0], b[1], b[2], b[3]];
+        if big {
+            u32::from_be_bytes(a)
+        } else {
+            u32::from_le_bytes(a)
+        }
+    };
+    let half = |b: &[u8]| {
+        if big {
+            u16::from_be_bytes([b[0], b[1]])
+        } else {
+            u16::from_le_bytes([b[0], b[1]])
+        }
+    };
+    let mut offsets = None;
+    let mut frags = Vec::new();
+    loop {
+        if at + 8 > file_len {
+            return Err(format!(
+                "encapsulated pixel data end at byte {at} without a sequence delimiter"
+            ));
+        }
+        let mut h = [0u8; 8];
+        read(at, &mut h)?;
+        let (group, elem, len) = (half(&h[..2]), half(&h[2..4]), word(&h[4..]));
+        match (group, elem) {
+            (0xfffe, 0xe0dd) => return Ok((PixelData::Encapsulated { offsets: offsets.unwrap_or_default(), fragments: frags }, at + 8)),
+            (0xfffe, 0xe000) => {}
+            _ => {
+                return Err(format!(
+                    "encapsulated pixel data: ({group:04X},{elem:04X}) at byte {at} where an item belongs"
+                ))
+            }
+        }
+        if len == UNDEFINED || at + 8 + len as u64 > file_len {
+            return Err(format!(
+                "encapsulated pixel data: the item at byte {at} declares {len} bytes, more than the {} left in the file",
+                file_len.saturating_sub(at + 8)
+            ));
+        }
+        if offsets.is_none() {
+            // The first item is the basic offset table: one 32-bit offset per frame (or empty).
+            if len % 4 != 0 {
+                return Err(format!(
+                    "basic offset table at byte {at} is {len} bytes, not a multiple of 4"
+                ));
+            }
+            let mut t = vec![0u8; len as usize];
+            read(at + 8, &mut t)?;
+            offsets = Some(t.chunks_exact(4).map(word).collect());
+        } else {
+            if frags.len() >= MAX_FRAGMENTS {
+                return Err(format!(
+                    "encapsulated pixel data hold more than {MAX_FRAGMENTS} fragments"
+                ));
+            }
+            frags.push((at + 8, len));
+        }
+        at += 8 + len as u64;
+    }
 }

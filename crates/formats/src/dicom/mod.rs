@@ -1,188 +1,29 @@
 //! DICOM series: grouping by SeriesInstanceUID, slice sorting by position along the slice normal, geometry from
 //! ImageOrientationPatient / ImagePositionPatient, rescale, and resampling of variable slice spacing.
 
+mod codec;
+mod guard;
+mod header;
+mod syntax;
+
+pub use syntax::TransferSyntax;
+
+use crate::convert::{SampleType, StoragePlan};
 use crate::{FormatError, LoadReport, Progress, ReadOptions, SeriesInfo};
 use brickcast_volume::{BrickedVolumeBuilder, Mat3, Mat4, ValueEncoding, Volume};
 use dicom_dictionary_std::tags;
-use dicom_object::{DefaultDicomObject, OpenFileOptions};
+use guard::PixelData;
+use header::{open, read_file, tag_name, FileInfo, SliceHeader};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-
-/// Transfer syntaxes whose pixel data are stored uncompressed.
-const NATIVE_TS: &[(&str, bool)] = &[
-    ("1.2.840.10008.1.2", false),
-    ("1.2.840.10008.1.2.1", false),
-    ("1.2.840.10008.1.2.1.99", false),
-    ("1.2.840.10008.1.2.2", true),
-];
-/// SOP classes that never hold a slice of a volume.
-const NOT_IMAGE_SOP: &[(&str, &str)] = &[
-    ("1.2.840.10008.1.3.10", "DICOMDIR (media storage directory)"),
-    ("1.2.840.10008.5.1.4.1.1.7", "secondary capture"),
-    ("1.2.840.10008.5.1.4.1.1.88.11", "structured report"),
-    ("1.2.840.10008.5.1.4.1.1.88.22", "structured report"),
-    ("1.2.840.10008.5.1.4.1.1.88.33", "structured report"),
-];
+use syntax::Encoding;
 
 /// Relative tolerance on slice spacing before it counts as variable.
 const SPACING_TOLERANCE: f64 = 0.01;
 /// Positions closer than this along the normal are duplicates, in mm.
 const DUPLICATE_MM: f64 = 1e-3;
-
-/// What pass 1 learns from one file's header.
-#[derive(Clone, Debug)]
-struct SliceHeader {
-    path: PathBuf,
-    series_uid: String,
-    description: String,
-    modality: String,
-    rows: usize,
-    cols: usize,
-    bits_allocated: u16,
-    bits_stored: u16,
-    signed: bool,
-    slope: f64,
-    intercept: f64,
-    ipp: [f64; 3],
-    iop: [f64; 6],
-    pixel_spacing: [f64; 2],
-    big_endian: bool,
-    /// Offset and length of the native PixelData value in the file (from the pre-scan).
-    pixel: crate::dicom_guard::PixelSpan,
-}
-
-fn trim(s: &str) -> String {
-    s.trim_matches(|c: char| c == '\0' || c.is_whitespace())
-        .to_string()
-}
-
-fn get_str(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
-    obj.element_opt(tag)
-        .ok()
-        .flatten()
-        .and_then(|e| e.to_str().ok())
-        .map(|s| trim(&s))
-}
-fn get_f64s(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<Vec<f64>> {
-    obj.element_opt(tag)
-        .ok()
-        .flatten()
-        .and_then(|e| e.to_multi_float64().ok())
-}
-fn get_u16(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<u16> {
-    obj.element_opt(tag)
-        .ok()
-        .flatten()
-        .and_then(|e| e.to_int::<u16>().ok())
-}
-
-fn tag_name(tag: dicom_core::Tag) -> String {
-    format!("({:04X},{:04X})", tag.group(), tag.element())
-}
-
-fn open(
-    path: &Path,
-    header_only: bool,
-) -> Result<(DefaultDicomObject, Option<(u64, u32)>), String> {
-    let pixel = crate::dicom_guard::check(path)?;
-    let opts = OpenFileOptions::new();
-    let opts = if header_only {
-        opts.read_until(tags::PIXEL_DATA)
-    } else {
-        opts
-    };
-    // A malformed file must never take the process down: a parser panic becomes "not readable".
-    let r = std::panic::catch_unwind(|| opts.open_file(path));
-    match r {
-        Ok(Ok(o)) => Ok((o, pixel)),
-        Ok(Err(e)) => Err(format!("not a readable DICOM file: {e}")),
-        Err(_) => Err("not a readable DICOM file: the parser failed".into()),
-    }
-}
-
-/// Pass 1 on one file: either a slice header or the reason to skip it.
-fn read_header(path: &Path) -> Result<SliceHeader, String> {
-    let (obj, pixel) = open(path, true)?;
-    let sop = trim(&obj.meta().media_storage_sop_class_uid);
-    if let Some((_, why)) = NOT_IMAGE_SOP.iter().find(|(uid, _)| *uid == sop) {
-        return Err(format!("{why}, not a slice"));
-    }
-    let ts = trim(obj.meta().transfer_syntax());
-    let Some(&(_, big_endian)) = NATIVE_TS.iter().find(|(uid, _)| *uid == ts) else {
-        return Err(format!("compressed transfer syntax {ts} is not supported (only native uncompressed pixel data)"));
-    };
-    let rows = get_u16(&obj, tags::ROWS).ok_or("no Rows (0028,0010): not an image")? as usize;
-    let cols = get_u16(&obj, tags::COLUMNS).ok_or("no Columns (0028,0011): not an image")? as usize;
-    if rows == 0 || cols == 0 {
-        return Err("Rows or Columns is zero".into());
-    }
-    let spp = get_u16(&obj, tags::SAMPLES_PER_PIXEL).unwrap_or(1);
-    if spp != 1 {
-        return Err(format!("SamplesPerPixel {spp} (colour image), not a slice"));
-    }
-    if let Some(frames) = get_str(&obj, tags::NUMBER_OF_FRAMES) {
-        if frames.parse::<u32>().unwrap_or(1) > 1 {
-            return Err(format!(
-                "multi-frame image ({frames} frames) is not supported"
-            ));
-        }
-    }
-    let bits_allocated =
-        get_u16(&obj, tags::BITS_ALLOCATED).ok_or("no BitsAllocated (0028,0100)")?;
-    if bits_allocated != 8 && bits_allocated != 16 {
-        return Err(format!(
-            "BitsAllocated {bits_allocated} is not supported (8 or 16)"
-        ));
-    }
-    let bits_stored = get_u16(&obj, tags::BITS_STORED).unwrap_or(bits_allocated);
-    if bits_stored == 0 || bits_stored > bits_allocated {
-        return Err(format!(
-            "BitsStored {bits_stored} does not fit BitsAllocated {bits_allocated}"
-        ));
-    }
-    let ipp = get_f64s(&obj, tags::IMAGE_POSITION_PATIENT)
-        .ok_or("no ImagePositionPatient (0020,0032): not a slice of a volume")?;
-    let iop = get_f64s(&obj, tags::IMAGE_ORIENTATION_PATIENT)
-        .ok_or("no ImageOrientationPatient (0020,0037): not a slice of a volume")?;
-    let ps = get_f64s(&obj, tags::PIXEL_SPACING).ok_or("no PixelSpacing (0028,0030)")?;
-    if ipp.len() != 3 || iop.len() != 6 || ps.len() != 2 {
-        return Err("ImagePositionPatient, ImageOrientationPatient or PixelSpacing has the wrong number of values".into());
-    }
-    if ipp.iter().chain(&iop).chain(&ps).any(|v| !v.is_finite()) || ps.iter().any(|v| *v <= 0.0) {
-        return Err("geometry tags hold non-finite or non-positive values".into());
-    }
-    let slope = get_f64s(&obj, tags::RESCALE_SLOPE)
-        .and_then(|v| v.first().copied())
-        .unwrap_or(1.0);
-    let intercept = get_f64s(&obj, tags::RESCALE_INTERCEPT)
-        .and_then(|v| v.first().copied())
-        .unwrap_or(0.0);
-    if !slope.is_finite() || slope == 0.0 || !intercept.is_finite() {
-        return Err(format!(
-            "RescaleSlope {slope} / RescaleIntercept {intercept} are not usable"
-        ));
-    }
-    Ok(SliceHeader {
-        path: path.to_path_buf(),
-        series_uid: get_str(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
-        description: get_str(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
-        modality: get_str(&obj, tags::MODALITY).unwrap_or_default(),
-        rows,
-        cols,
-        bits_allocated,
-        bits_stored,
-        signed: get_u16(&obj, tags::PIXEL_REPRESENTATION).unwrap_or(0) == 1,
-        slope,
-        intercept,
-        ipp: [ipp[0], ipp[1], ipp[2]],
-        iop: [iop[0], iop[1], iop[2], iop[3], iop[4], iop[5]],
-        pixel_spacing: [ps[0], ps[1]],
-        big_endian,
-        pixel,
-    })
-}
 
 fn collect_files(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) -> Result<(), FormatError> {
     if depth > 32 {
@@ -217,54 +58,131 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Converts one slice's pixel data to stored values. The value is read straight from its offset found by the
-/// pre-scan; only files without one (deflated data sets) go through a full parse.
-fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), FormatError> {
-    let field = tag_name(tags::PIXEL_DATA);
-    let bytes: Vec<u8> = match h.pixel {
-        Some((at, len)) => {
-            use std::io::{Read, Seek, SeekFrom};
-            let mut f = std::fs::File::open(&h.path).map_err(|e| FormatError::io(&h.path, e))?;
-            f.seek(SeekFrom::Start(at))
-                .map_err(|e| FormatError::io(&h.path, e))?;
-            let mut v = Vec::with_capacity(len as usize);
-            f.take(len as u64)
-                .read_to_end(&mut v)
-                .map_err(|e| FormatError::io(&h.path, e))?;
-            v
+/// How a slice's samples become stored values.
+#[derive(Clone, Copy, Debug)]
+enum Conv {
+    /// 8- and 16-bit samples: the stored bits, signed ones shifted up by this (2^(BitsStored−1)).
+    Shift(i64),
+    /// 32-bit samples: quantized into 16 bits by the series' value range.
+    Plan(StoragePlan),
+}
+
+/// Reads frame `h.frame`'s samples into `bytes` as the file stores them uncompressed (decoding encapsulated
+/// frames); returns whether they are big endian.
+fn frame_bytes(h: &SliceHeader, bytes: &mut Vec<u8>) -> Result<bool, FormatError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let f = &h.file;
+    let field = || format!("{} frame {}", tag_name(tags::PIXEL_DATA), h.frame);
+    let fb = f.frame_bytes();
+    let read = |at: u64, len: usize, into: &mut Vec<u8>| -> Result<(), FormatError> {
+        let mut file = std::fs::File::open(&f.path).map_err(|e| FormatError::io(&f.path, e))?;
+        file.seek(SeekFrom::Start(at))
+            .map_err(|e| FormatError::io(&f.path, e))?;
+        let start = into.len();
+        into.reserve(len);
+        (&mut file)
+            .take(len as u64)
+            .read_to_end(into)
+            .map_err(|e| FormatError::io(&f.path, e))?;
+        if into.len() - start < len {
+            return Err(FormatError::Truncated {
+                path: f.path.clone(),
+                what: field(),
+                expected: len as u64,
+                actual: (into.len() - start) as u64,
+            });
         }
-        None => {
+        Ok(())
+    };
+    bytes.clear();
+    match (&f.pixel, f.encoding) {
+        (Some(PixelData::Native { at, .. }), Encoding::Native { big_endian }) => {
+            read(at + (h.frame * fb) as u64, fb, bytes)?;
+            Ok(big_endian)
+        }
+        (Some(PixelData::Encapsulated { fragments, .. }), Encoding::Encapsulated(codec)) => {
+            let mut stream = Vec::new();
+            for &(at, len) in &fragments[f.frame_fragments[h.frame].clone()] {
+                read(at, len as usize, &mut stream)?;
+            }
+            let spec = codec::FrameSpec {
+                rows: f.rows,
+                cols: f.cols,
+                bits_allocated: f.bits_allocated,
+            };
+            // A decoder that panics on a malformed codestream refuses the frame instead of ending the process.
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                codec::decode(codec, &stream, &spec, bytes)
+            }))
+            .unwrap_or_else(|_| Err("the decoder failed on this codestream".into()));
+            r.map_err(|e| {
+                FormatError::field(
+                    &f.path,
+                    field(),
+                    format!("{} ({}): {e}", f.ts.name, f.ts.uid),
+                )
+            })?;
+            Ok(false)
+        }
+        _ => {
+            // A deflated data set: dicom-rs inflates the whole file.
             let (obj, _) =
-                open(&h.path, false).map_err(|r| FormatError::field(&h.path, "file", r))?;
+                open(&f.path, false).map_err(|r| FormatError::field(&f.path, "file", r))?;
             let el = obj
                 .element(tags::PIXEL_DATA)
-                .map_err(|_| FormatError::field(&h.path, &field, "missing"))?;
+                .map_err(|_| FormatError::field(&f.path, field(), "missing"))?;
             let b = el.to_bytes().map_err(|e| {
-                FormatError::field(&h.path, &field, format!("not native pixel data: {e}"))
+                FormatError::field(&f.path, field(), format!("not native pixel data: {e}"))
             })?;
-            b.into_owned()
+            if b.len() < fb {
+                return Err(FormatError::Truncated {
+                    path: f.path.clone(),
+                    what: field(),
+                    expected: fb as u64,
+                    actual: b.len() as u64,
+                });
+            }
+            bytes.extend_from_slice(&b[..fb]);
+            Ok(false)
         }
-    };
-    let n = h.rows * h.cols;
-    let bpp = (h.bits_allocated / 8) as usize;
-    if bytes.len() < n * bpp {
-        return Err(FormatError::Truncated {
-            path: h.path.clone(),
-            what: format!("PixelData {field}"),
-            expected: (n * bpp) as u64,
-            actual: bytes.len() as u64,
-        });
     }
-    let bs = h.bits_stored as u32;
+}
+
+/// The sample type of a 32-bit series.
+fn wide_sample(f: &FileInfo) -> SampleType {
+    if f.signed {
+        SampleType::I32
+    } else {
+        SampleType::U32
+    }
+}
+
+/// Converts one slice's pixel data to stored values.
+fn decode_pixels(h: &SliceHeader, conv: Conv, out: &mut [u16]) -> Result<(), FormatError> {
+    let mut bytes = Vec::new();
+    let big = frame_bytes(h, &mut bytes)?;
+    let f = &h.file;
+    let n = f.rows * f.cols;
+    debug_assert_eq!(bytes.len(), f.frame_bytes());
+    let out = &mut out[..n];
+    let shift = match conv {
+        Conv::Plan(plan) => {
+            let t = wide_sample(f);
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = plan.store(t.get(&bytes, i, big));
+            }
+            return Ok(());
+        }
+        Conv::Shift(s) => s as i32,
+    };
+    let bs = f.bits_stored as u32;
     debug_assert!((1..=16).contains(&bs));
     let s16 = 16 - bs;
     let mask = (0xffffu32 >> s16) as u16;
-    let shift = offset as i32;
     // Unsigned: keep the stored bits. Signed: sign-extend from BitsStored, then shift by 2^(BitsStored−1),
     // which lands exactly in [0, 2^BitsStored).
     let unsigned = |raw: u16| raw & mask;
     let signed = |raw: u16| ((((raw << s16) as i16) >> s16) as i32 + shift) as u16;
-    let out = &mut out[..n];
     let words = |big: bool| {
         bytes[..2 * n].chunks_exact(2).map(move |c| {
             if big {
@@ -274,25 +192,60 @@ fn decode_pixels(h: &SliceHeader, offset: i64, out: &mut [u16]) -> Result<(), Fo
             }
         })
     };
-    match (bpp, h.signed) {
-        (1, false) => out
+    match (f.bits_allocated, f.signed) {
+        (8, false) => out
             .iter_mut()
             .zip(&bytes[..n])
             .for_each(|(o, &b)| *o = unsigned(b as u16)),
-        (1, true) => out
+        (8, true) => out
             .iter_mut()
             .zip(&bytes[..n])
             .for_each(|(o, &b)| *o = signed(b as u16)),
         (_, false) => out
             .iter_mut()
-            .zip(words(h.big_endian))
+            .zip(words(big))
             .for_each(|(o, w)| *o = unsigned(w)),
         (_, true) => out
             .iter_mut()
-            .zip(words(h.big_endian))
+            .zip(words(big))
             .for_each(|(o, w)| *o = signed(w)),
     }
     Ok(())
+}
+
+/// The range of a 32-bit series' samples and the greatest common divisor of their distances from its
+/// minimum (a first decoding pass; the second stores them).
+fn wide_range(slices: &[SliceHeader]) -> Result<(f64, f64, u64), FormatError> {
+    fn gcd(mut a: u64, mut b: u64) -> u64 {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    }
+    let samples = |h: &SliceHeader| -> Result<Vec<i64>, FormatError> {
+        let mut bytes = Vec::new();
+        let big = frame_bytes(h, &mut bytes)?;
+        let t = wide_sample(&h.file);
+        Ok((0..h.file.rows * h.file.cols)
+            .map(|i| t.get(&bytes, i, big) as i64)
+            .collect())
+    };
+    let (lo, hi) = slices
+        .par_iter()
+        .map(|h| {
+            let v = samples(h)?;
+            Ok(v.iter()
+                .fold((i64::MAX, i64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x))))
+        })
+        .try_reduce(
+            || (i64::MAX, i64::MIN),
+            |a, b| Ok((a.0.min(b.0), a.1.max(b.1))),
+        )?;
+    let g = slices
+        .par_iter()
+        .map(|h| Ok(samples(h)?.iter().fold(0, |g, &x| gcd(g, (x - lo) as u64))))
+        .try_reduce(|| 0, |a, b| Ok(gcd(a, b)))?;
+    Ok((lo as f64, hi as f64, g))
 }
 
 pub(crate) fn load(
@@ -313,7 +266,7 @@ pub(crate) fn load(
             .file_name()
             .map_or_else(|| input.to_path_buf(), |n| dir.join(n));
         // A file that is not a DICOM slice is refused by its own reason, before its folder is searched.
-        if let Err(reason) = read_header(&wanted) {
+        if let Err(reason) = read_file(&wanted) {
             let reason = if reason.starts_with("not a DICOM file") {
                 format!(
                     "not a scan brickcast reads: no known extension (.nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd; \
@@ -350,7 +303,7 @@ pub(crate) fn load(
         });
     }
     // Pass 1: headers only, in parallel.
-    let headers: Vec<Result<SliceHeader, (PathBuf, String)>> = files
+    let headers: Vec<Result<Vec<SliceHeader>, (PathBuf, String)>> = files
         .par_iter()
         .map(|p| {
             let size = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
@@ -360,7 +313,7 @@ pub(crate) fn load(
                     format!("{size} bytes, over the allocation limit"),
                 ));
             }
-            read_header(p).map_err(|r| (p.clone(), r))
+            read_file(p).map_err(|r| (p.clone(), r))
         })
         .collect();
     let mut report = LoadReport {
@@ -370,7 +323,11 @@ pub(crate) fn load(
     let mut by_series: BTreeMap<String, Vec<SliceHeader>> = BTreeMap::new();
     for h in headers {
         match h {
-            Ok(h) => by_series.entry(h.series_uid.clone()).or_default().push(h),
+            Ok(frames) => {
+                for h in frames {
+                    by_series.entry(h.series_uid.clone()).or_default().push(h);
+                }
+            }
             Err(s) => report.files_skipped.push(s),
         }
     }
@@ -379,7 +336,10 @@ pub(crate) fn load(
     for (uid, slices) in by_series {
         let mut by_size: BTreeMap<(usize, usize), Vec<SliceHeader>> = BTreeMap::new();
         for s in slices {
-            by_size.entry((s.cols, s.rows)).or_default().push(s);
+            by_size
+                .entry((s.file.cols, s.file.rows))
+                .or_default()
+                .push(s);
         }
         let best = by_size
             .iter()
@@ -393,7 +353,7 @@ pub(crate) fn load(
             } else {
                 for s in v {
                     report.files_skipped.push((
-                        s.path,
+                        s.path().to_path_buf(),
                         format!(
                             "{}x{} slice in a series of {}x{} slices (scout or localizer)",
                             size.0, size.1, best.0, best.1
@@ -439,7 +399,7 @@ pub(crate) fn load(
         }
         (None, Some(f)) => series
             .iter()
-            .position(|s| s.1.iter().any(|h| &h.path == f))
+            .position(|s| s.1.iter().any(|h| h.path() == f))
             .ok_or_else(|| FormatError::NoVolume {
                 path: f.clone(),
                 reason: report
@@ -457,7 +417,7 @@ pub(crate) fn load(
         let _ = i;
         for s in other {
             report.files_skipped.push((
-                s.path.clone(),
+                s.path().to_path_buf(),
                 format!("belongs to another series ({})", info.uid),
             ));
         }
@@ -472,27 +432,31 @@ pub(crate) fn load(
             .any(|(a, b)| (a - b).abs() > 1e-3)
         {
             return Err(FormatError::Inconsistent {
-                path: s.path.clone(),
+                path: s.path().to_path_buf(),
                 reason: format!(
                     "ImageOrientationPatient {:?} differs from {:?} in {}",
                     s.iop,
                     first.iop,
-                    first.path.display()
+                    first.name()
                 ),
             });
         }
-        if (s.bits_allocated, s.bits_stored, s.signed)
-            != (first.bits_allocated, first.bits_stored, first.signed)
+        if (s.file.bits_allocated, s.file.bits_stored, s.file.signed)
+            != (
+                first.file.bits_allocated,
+                first.file.bits_stored,
+                first.file.signed,
+            )
         {
             return Err(FormatError::Inconsistent {
-                path: s.path.clone(),
+                path: s.path().to_path_buf(),
                 reason: "BitsAllocated / BitsStored / PixelRepresentation differ between slices"
                     .into(),
             });
         }
         if (s.slope - first.slope).abs() > 1e-9 || (s.intercept - first.intercept).abs() > 1e-9 {
             return Err(FormatError::Unsupported {
-                path: s.path.clone(),
+                path: s.path().to_path_buf(),
                 what: format!(
                     "RescaleSlope/Intercept varying between slices ({}/{} vs {}/{})",
                     s.slope, s.intercept, first.slope, first.intercept
@@ -505,7 +469,7 @@ pub(crate) fn load(
             .any(|(a, b)| (a - b).abs() > 1e-4)
         {
             return Err(FormatError::Inconsistent {
-                path: s.path.clone(),
+                path: s.path().to_path_buf(),
                 reason: "PixelSpacing differs between slices".into(),
             });
         }
@@ -516,7 +480,7 @@ pub(crate) fn load(
     let nlen = dot(normal, normal).sqrt();
     if nlen.is_nan() || nlen <= 0.5 {
         return Err(FormatError::field(
-            &first.path,
+            first.path(),
             tag_name(tags::IMAGE_ORIENTATION_PATIENT),
             format!("{:?} is not two orthonormal directions", first.iop),
         ));
@@ -527,17 +491,24 @@ pub(crate) fn load(
     let mut kept: Vec<SliceHeader> = Vec::with_capacity(slices.len());
     let mut dups = 0;
     for s in slices {
-        if let Some(last) = kept.last() {
+        if let Some(last) = kept.last_mut() {
             if (dot(s.ipp, normal) - dot(last.ipp, normal)).abs() < DUPLICATE_MM {
                 dups += 1;
+                // Of two slices at one position, the file the user named is the one kept.
+                let (keep, drop) = if wanted_file.as_deref() == Some(s.path()) {
+                    (s, last.clone())
+                } else {
+                    (last.clone(), s)
+                };
                 report.files_skipped.push((
-                    s.path,
+                    drop.path().to_path_buf(),
                     format!(
                         "duplicate slice position {:.3} mm (same as {})",
-                        dot(last.ipp, normal),
-                        last.path.display()
+                        dot(keep.ipp, normal),
+                        keep.name()
                     ),
                 ));
+                *last = keep;
                 continue;
             }
         }
@@ -623,16 +594,41 @@ pub(crate) fn load(
             sub(slices[n - 1].ipp, slices[0].ipp).map(|c| c / (nz - 1) as f64),
         ),
     };
-    let dims = [first.cols, first.rows, nz];
-    // Signed data are shifted so that stored values are non-negative.
-    let offset: i64 = if first.signed {
-        1i64 << (first.bits_stored - 1)
+    let dims = [first.file.cols, first.file.rows, nz];
+    // Signed data are shifted so that stored values are non-negative; 32-bit data are quantized by their range.
+    let (conv, encoding) = if first.file.bits_allocated == 32 {
+        let (lo, hi, g) = wide_range(&slices)?;
+        let plan = if g > 1 && (hi - lo) / g as f64 <= 65535.0 {
+            // Values on a coarser grid (a dose grid of whole mGy in µGy units): stored exactly, in its steps.
+            StoragePlan {
+                offset: lo,
+                scale: 1.0 / g as f64,
+                top: (hi - lo) / g as f64,
+            }
+        } else {
+            StoragePlan::for_range(wide_sample(&first.file), lo, hi)
+        };
+        if plan.scale != 1.0 && g as f64 * plan.scale != 1.0 {
+            report.notes.push(format!(
+                "32-bit values {lo}..{hi} quantized to 16 bits (steps of {:.6} data units)",
+                first.slope / plan.scale
+            ));
+        }
+        (
+            Conv::Plan(plan),
+            plan.encoding(first.slope, first.intercept),
+        )
     } else {
-        0
-    };
-    let encoding = ValueEncoding {
-        slope: first.slope,
-        intercept: first.intercept - offset as f64 * first.slope,
+        let offset: i64 = if first.file.signed {
+            1i64 << (first.file.bits_stored - 1)
+        } else {
+            0
+        };
+        let encoding = ValueEncoding {
+            slope: first.slope,
+            intercept: first.intercept - offset as f64 * first.slope,
+        };
+        (Conv::Shift(offset), encoding)
     };
     let mut builder = BrickedVolumeBuilder::new(dims, opts.limit_bytes)
         .map_err(|e| FormatError::volume(dirpath, e))?;
@@ -640,7 +636,7 @@ pub(crate) fn load(
     let plane = dims[0] * dims[1];
     match uniform {
         None => builder.fill_slices(|w| {
-            decode_pixels(&slices[w.z], offset, w.values)?;
+            decode_pixels(&slices[w.z], conv, w.values)?;
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, nz as u64);
             Ok::<(), FormatError>(())
         })?,
@@ -650,7 +646,7 @@ pub(crate) fn load(
                 .par_iter()
                 .map(|s| {
                     let mut v = vec![0u16; plane];
-                    decode_pixels(s, offset, &mut v)?;
+                    decode_pixels(s, conv, &mut v)?;
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, n as u64);
                     Ok(v)
                 })
@@ -683,11 +679,22 @@ pub(crate) fn load(
     vol.metadata.description = Some(first.description.clone()).filter(|m| !m.is_empty());
     report.dtype = format!(
         "{}{}",
-        if first.signed { "i" } else { "u" },
-        first.bits_allocated
+        if first.file.signed { "i" } else { "u" },
+        first.file.bits_allocated
     );
     report.rescale = [first.slope, first.intercept];
-    report.files_read = n;
+    let mut files_read: Vec<&Path> = slices.iter().map(|s| s.path()).collect();
+    files_read.sort();
+    files_read.dedup();
+    report.files_read = files_read.len();
+    let ts = &slices[0].file.ts;
+    report.transfer_syntax = Some(ts.clone());
+    if slices.iter().any(|s| s.file.ts != *ts) {
+        report.notes.push(format!(
+            "the slices use more than one transfer syntax (the first: {} {})",
+            ts.uid, ts.name
+        ));
+    }
     let tilt = (dot(step_vec.map(|c| c / zlen), normal))
         .clamp(-1.0, 1.0)
         .acos()
