@@ -148,8 +148,10 @@ pub(crate) fn open(
     let (pixel, ts) = guard::check(path)?;
     // A syntax brickcast cannot read is refused by its name, before dicom-rs (which refuses UIDs it does not
     // know by the UID alone).
-    if syntax::lookup(&ts).1.is_none() && !ts.is_empty() {
-        return Err(syntax::refusal(&syntax::lookup(&ts).0));
+    if let (named, None) = syntax::lookup(&ts) {
+        if !ts.is_empty() {
+            return Err(syntax::refusal(&named));
+        }
     }
     let opts = OpenFileOptions::new();
     let opts = if header_only {

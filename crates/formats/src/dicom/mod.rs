@@ -214,7 +214,7 @@ fn decode_pixels(h: &SliceHeader, conv: Conv, out: &mut [u16]) -> Result<(), For
 }
 
 /// The range of a 32-bit series' samples and the greatest common divisor of their distances from its
-/// minimum (a first decoding pass; the second stores them).
+/// minimum, in one decoding pass (the second stores them).
 fn wide_range(slices: &[SliceHeader]) -> Result<(f64, f64, u64), FormatError> {
     fn gcd(mut a: u64, mut b: u64) -> u64 {
         while b != 0 {
@@ -222,29 +222,37 @@ fn wide_range(slices: &[SliceHeader]) -> Result<(f64, f64, u64), FormatError> {
         }
         a
     }
-    let samples = |h: &SliceHeader| -> Result<Vec<i64>, FormatError> {
-        let mut bytes = Vec::new();
-        let big = frame_bytes(h, &mut bytes)?;
-        let t = wide_sample(&h.file);
-        Ok((0..h.file.rows * h.file.cols)
-            .map(|i| t.get(&bytes, i, big) as i64)
-            .collect())
-    };
-    let (lo, hi) = slices
+    // Per slice: its minimum, maximum and the divisor of its distances from its own minimum; two slices' samples
+    // then lie on the grid of gcd(g_a, g_b, |lo_a − lo_b|) from either minimum.
+    let (lo, hi, g) = slices
         .par_iter()
         .map(|h| {
-            let v = samples(h)?;
-            Ok(v.iter()
-                .fold((i64::MAX, i64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x))))
+            let mut bytes = Vec::new();
+            let big = frame_bytes(h, &mut bytes)?;
+            let t = wide_sample(&h.file);
+            let v: Vec<i64> = (0..h.file.rows * h.file.cols)
+                .map(|i| t.get(&bytes, i, big) as i64)
+                .collect();
+            let lo = v.iter().copied().min().unwrap_or(0);
+            let hi = v.iter().copied().max().unwrap_or(0);
+            Ok((lo, hi, v.iter().fold(0, |g, &x| gcd(g, x.abs_diff(lo)))))
         })
         .try_reduce(
-            || (i64::MAX, i64::MIN),
-            |a, b| Ok((a.0.min(b.0), a.1.max(b.1))),
+            || (i64::MAX, i64::MIN, 0),
+            |a, b| {
+                if a.0 > a.1 {
+                    return Ok(b);
+                }
+                if b.0 > b.1 {
+                    return Ok(a);
+                }
+                Ok((
+                    a.0.min(b.0),
+                    a.1.max(b.1),
+                    gcd(gcd(a.2, b.2), a.0.abs_diff(b.0)),
+                ))
+            },
         )?;
-    let g = slices
-        .par_iter()
-        .map(|h| Ok(samples(h)?.iter().fold(0, |g, &x| gcd(g, (x - lo) as u64))))
-        .try_reduce(|| 0, |a, b| Ok(gcd(a, b)))?;
     Ok((lo as f64, hi as f64, g))
 }
 
