@@ -65,6 +65,13 @@ fn put_samples(spec: &FrameSpec, values: impl Iterator<Item = i64>, out: &mut Ve
     }
 }
 
+/// Samples wider than 8 bits, two bytes each in native byte order (as jpeg-decoder and CharLS write them).
+fn native_words(pixels: &[u8]) -> impl Iterator<Item = i64> + '_ {
+    pixels
+        .chunks_exact(2)
+        .map(|c| u16::from_ne_bytes([c[0], c[1]]) as i64)
+}
+
 /// RLE Lossless (PS3.5 Annex G): a 64-byte header of segment offsets, one PackBits segment per byte plane,
 /// most significant byte first.
 fn rle(data: &[u8], spec: &FrameSpec, out: &mut Vec<u8>) -> Result<(), String> {
@@ -152,14 +159,9 @@ fn jpeg(data: &[u8], spec: &FrameSpec, out: &mut Vec<u8>) -> Result<(), String> 
         PixelFormat::L8 if pixels.len() == n => {
             put_samples(spec, pixels.iter().map(|&b| b as i64), out)
         }
-        // Lossless 9..16-bit samples come in native byte order.
-        PixelFormat::L16 if pixels.len() == 2 * n && spec.bits_allocated >= 16 => put_samples(
-            spec,
-            pixels
-                .chunks_exact(2)
-                .map(|c| u16::from_ne_bytes([c[0], c[1]]) as i64),
-            out,
-        ),
+        PixelFormat::L16 if pixels.len() == 2 * n && spec.bits_allocated >= 16 => {
+            put_samples(spec, native_words(&pixels), out)
+        }
         f => {
             return Err(format!(
                 "JPEG frame of {f:?} ({} bytes) does not fit {}-bit greyscale samples",
@@ -198,14 +200,7 @@ fn jpeg_ls(data: &[u8], spec: &FrameSpec, out: &mut Vec<u8>) -> Result<(), Strin
     if info.bits_per_sample <= 8 && pixels.len() == n {
         put_samples(spec, pixels.iter().map(|&b| b as i64), out);
     } else if pixels.len() == 2 * n {
-        // CharLS writes samples wider than 8 bits in native byte order.
-        put_samples(
-            spec,
-            pixels
-                .chunks_exact(2)
-                .map(|c| u16::from_ne_bytes([c[0], c[1]]) as i64),
-            out,
-        );
+        put_samples(spec, native_words(&pixels), out);
     } else {
         return Err(format!(
             "JPEG-LS decoded {} bytes for {n} samples",

@@ -140,19 +140,19 @@ pub(crate) fn tag_name(tag: Tag) -> String {
     format!("({:04X},{:04X})", tag.group(), tag.element())
 }
 
-/// Opens a file after the pre-scan; `header_only` stops before the pixel data.
+/// Opens a file after the pre-scan; `header_only` stops before the pixel data. Returns the object, where
+/// its pixel data lie, and its transfer syntax with the way to read it.
 pub(crate) fn open(
     path: &Path,
     header_only: bool,
-) -> Result<(DefaultDicomObject, PixelSpan), String> {
-    let (pixel, ts) = guard::check(path)?;
+) -> Result<(DefaultDicomObject, PixelSpan, TransferSyntax, Encoding), String> {
+    let (pixel, uid) = guard::check(path)?;
     // A syntax brickcast cannot read is refused by its name, before dicom-rs (which refuses UIDs it does not
     // know by the UID alone).
-    if let (named, None) = syntax::lookup(&ts) {
-        if !ts.is_empty() {
-            return Err(syntax::refusal(&named));
-        }
-    }
+    let (ts, encoding) = syntax::lookup(&uid);
+    let Some(encoding) = encoding else {
+        return Err(syntax::refusal(&ts));
+    };
     let opts = OpenFileOptions::new();
     let opts = if header_only {
         opts.read_until(tags::PIXEL_DATA)
@@ -162,7 +162,7 @@ pub(crate) fn open(
     // A malformed file must never take the process down: a parser panic becomes "not readable".
     let r = std::panic::catch_unwind(|| opts.open_file(path));
     match r {
-        Ok(Ok(o)) => Ok((o, pixel)),
+        Ok(Ok(o)) => Ok((o, pixel, ts, encoding)),
         Ok(Err(e)) => Err(format!("not a readable DICOM file: {e}")),
         Err(_) => Err("not a readable DICOM file: the parser failed".into()),
     }
@@ -233,21 +233,15 @@ struct FrameGeometry {
 
 /// Reads the geometry of frame `i` of `frames`: the per-frame functional group, else the shared one, else the
 /// top-level attribute.
+/// `per` is the frame's item of PerFrameFunctionalGroupsSequence, `shared` that of the shared groups.
 fn frame_geometry(
     obj: &InMemDicomObject,
+    per: Option<&InMemDicomObject>,
+    shared: Option<&InMemDicomObject>,
     i: usize,
     frames: usize,
     grid_offsets: Option<&[f64]>,
 ) -> Result<FrameGeometry, String> {
-    let per = items(obj, tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE);
-    if !per.is_empty() && per.len() != frames {
-        return Err(format!(
-            "PerFrameFunctionalGroupsSequence (5200,9230) has {} items for {frames} frames",
-            per.len()
-        ));
-    }
-    let per = per.get(i);
-    let shared = item(obj, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
     // The functional group macro `seq` of this frame (per-frame first, then shared).
     let group = |seq: Tag| {
         per.and_then(|p| item(p, seq))
@@ -258,9 +252,7 @@ fn frame_geometry(
             .and_then(|g| get_f64s(g, tag))
             .or_else(|| get_f64s(obj, tag))
     };
-    let ipp = group(tags::PLANE_POSITION_SEQUENCE)
-        .and_then(|g| get_f64s(g, tags::IMAGE_POSITION_PATIENT))
-        .or_else(|| get_f64s(obj, tags::IMAGE_POSITION_PATIENT))
+    let ipp = from(tags::PLANE_POSITION_SEQUENCE, tags::IMAGE_POSITION_PATIENT)
         .ok_or("no ImagePositionPatient (0020,0032): not a slice of a volume")?;
     let iop = from(
         tags::PLANE_ORIENTATION_SEQUENCE,
@@ -283,13 +275,12 @@ fn frame_geometry(
         ipp = [ipp[0] + n[0] * d, ipp[1] + n[1] * d, ipp[2] + n[2] * d];
     }
     let pvt = tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE;
-    let slope = group(pvt)
-        .and_then(|g| get_f64(g, tags::RESCALE_SLOPE))
-        .or_else(|| get_f64(obj, tags::RESCALE_SLOPE))
+    let first = |v: Vec<f64>| v.first().copied();
+    let slope = from(pvt, tags::RESCALE_SLOPE)
+        .and_then(first)
         .unwrap_or(1.0);
-    let intercept = group(pvt)
-        .and_then(|g| get_f64(g, tags::RESCALE_INTERCEPT))
-        .or_else(|| get_f64(obj, tags::RESCALE_INTERCEPT))
+    let intercept = from(pvt, tags::RESCALE_INTERCEPT)
+        .and_then(first)
         .unwrap_or(0.0);
     // Images that share positions in one file: stack, frame type (magnitude/phase), echo, time.
     let mut stack = Vec::new();
@@ -327,15 +318,11 @@ fn frame_geometry(
 
 /// Pass 1 on one file: its slices (one per frame) or the reason to skip it.
 pub(crate) fn read_file(path: &Path) -> Result<Vec<SliceHeader>, String> {
-    let (obj, pixel) = open(path, true)?;
+    let (obj, pixel, ts, encoding) = open(path, true)?;
     let sop = trim(&obj.meta().media_storage_sop_class_uid);
     if let Some((_, why)) = NOT_IMAGE_SOP.iter().find(|(uid, _)| *uid == sop) {
         return Err(format!("{why}, not a slice"));
     }
-    let (ts, encoding) = syntax::lookup(&trim(obj.meta().transfer_syntax()));
-    let Some(encoding) = encoding else {
-        return Err(syntax::refusal(&ts));
-    };
     let rows = get_u16(&obj, tags::ROWS).ok_or("no Rows (0028,0010): not an image")? as usize;
     let cols = get_u16(&obj, tags::COLUMNS).ok_or("no Columns (0028,0011): not an image")? as usize;
     if rows == 0 || cols == 0 {
@@ -427,8 +414,15 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<SliceHeader>, String> {
         }
         _ => None,
     };
-    let per_frame = !items(&obj, tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE).is_empty();
-    if frames > 1 && grid.is_none() && !per_frame {
+    let per_frame = items(&obj, tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE);
+    if !per_frame.is_empty() && per_frame.len() != frames {
+        return Err(format!(
+            "PerFrameFunctionalGroupsSequence (5200,9230) has {} items for {frames} frames",
+            per_frame.len()
+        ));
+    }
+    let shared = item(&obj, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
+    if frames > 1 && grid.is_none() && per_frame.is_empty() {
         return Err(format!(
             "multi-frame image ({frames} frames) without per-frame positions (no PerFrameFunctionalGroupsSequence \
              or GridFrameOffsetVector)"
@@ -447,7 +441,7 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<SliceHeader>, String> {
     let file = Arc::new(info);
     let mut out = Vec::with_capacity(frames);
     for i in 0..frames {
-        let g = frame_geometry(&obj, i, frames, grid.as_deref())?;
+        let g = frame_geometry(&obj, per_frame.get(i), shared, i, frames, grid.as_deref())?;
         if g.ipp
             .iter()
             .chain(&g.iop)

@@ -74,14 +74,13 @@ fn frame_bytes(h: &SliceHeader, bytes: &mut Vec<u8>) -> Result<bool, FormatError
     let f = &h.file;
     let field = || format!("{} frame {}", tag_name(tags::PIXEL_DATA), h.frame);
     let fb = f.frame_bytes();
-    let read = |at: u64, len: usize, into: &mut Vec<u8>| -> Result<(), FormatError> {
-        let mut file = std::fs::File::open(&f.path).map_err(|e| FormatError::io(&f.path, e))?;
+    let open_file = || std::fs::File::open(&f.path).map_err(|e| FormatError::io(&f.path, e));
+    let read = |file: &mut std::fs::File, at: u64, len: usize, into: &mut Vec<u8>| {
         file.seek(SeekFrom::Start(at))
             .map_err(|e| FormatError::io(&f.path, e))?;
         let start = into.len();
         into.reserve(len);
-        (&mut file)
-            .take(len as u64)
+        file.take(len as u64)
             .read_to_end(into)
             .map_err(|e| FormatError::io(&f.path, e))?;
         if into.len() - start < len {
@@ -97,13 +96,13 @@ fn frame_bytes(h: &SliceHeader, bytes: &mut Vec<u8>) -> Result<bool, FormatError
     bytes.clear();
     match (&f.pixel, f.encoding) {
         (Some(PixelData::Native { at, .. }), Encoding::Native { big_endian }) => {
-            read(at + (h.frame * fb) as u64, fb, bytes)?;
+            read(&mut open_file()?, at + (h.frame * fb) as u64, fb, bytes)?;
             Ok(big_endian)
         }
         (Some(PixelData::Encapsulated { fragments, .. }), Encoding::Encapsulated(codec)) => {
-            let mut stream = Vec::new();
+            let (mut file, mut stream) = (open_file()?, Vec::new());
             for &(at, len) in &fragments[f.frame_fragments[h.frame].clone()] {
-                read(at, len as usize, &mut stream)?;
+                read(&mut file, at, len as usize, &mut stream)?;
             }
             let spec = codec::FrameSpec {
                 rows: f.rows,
@@ -126,7 +125,7 @@ fn frame_bytes(h: &SliceHeader, bytes: &mut Vec<u8>) -> Result<bool, FormatError
         }
         _ => {
             // A deflated data set: dicom-rs inflates the whole file.
-            let (obj, _) =
+            let (obj, ..) =
                 open(&f.path, false).map_err(|r| FormatError::field(&f.path, "file", r))?;
             let el = obj
                 .element(tags::PIXEL_DATA)
