@@ -1,12 +1,10 @@
 //! The INPUT argument and reader options shared by every command, and `info`'s report.
 
 use anyhow::Result;
-use brickcast_accel::AccelBytes;
 use brickcast_formats::{LoadReport, RawSpec, ReadOptions, SampleType};
 use brickcast_volume::Volume;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
 use std::io::IsTerminal;
 
 #[derive(Args, Clone)]
@@ -130,14 +128,6 @@ impl InputArgs {
     }
 }
 
-/// Peak resident memory of this process so far (Linux `VmHWM`), bytes.
-pub(crate) fn peak_rss_bytes() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
 /// Seconds to read every file under `input` (a file or a folder, recursively) into memory, in parallel: the
 /// floor a loader of the same bytes is compared with. `None` for inputs that are not files (`demo`).
 pub(crate) fn raw_read_seconds(input: &str) -> Option<f64> {
@@ -171,97 +161,7 @@ pub(crate) fn raw_read_seconds(input: &str) -> Option<f64> {
     Some(t.elapsed().as_secs_f64())
 }
 
-#[derive(Serialize)]
-pub(crate) struct InfoOut {
-    pub input: String,
-    pub format: String,
-    /// A DICOM series' transfer syntax (UID and name).
-    pub transfer_syntax: Option<brickcast_formats::TransferSyntax>,
-    pub modality: Option<String>,
-    pub description: Option<String>,
-    pub dims: [usize; 3],
-    pub spacing: [f64; 3],
-    pub world_from_voxel: [[f64; 4]; 4],
-    pub dtype: String,
-    pub value_range: [f64; 2],
-    pub stored_range: [u16; 2],
-    pub encoding: [f64; 2],
-    pub rescale: [f64; 2],
-    pub series: Vec<brickcast_formats::SeriesInfo>,
-    pub chosen_series: Option<usize>,
-    pub files_read: usize,
-    pub files_skipped: usize,
-    pub skipped: Vec<(String, String)>,
-    pub notes: Vec<String>,
-    pub warnings: Vec<String>,
-    pub load_s: f64,
-    /// Peak resident memory of the process right after loading, bytes.
-    pub load_peak_rss_bytes: Option<u64>,
-    /// Peak resident memory of the process after the acceleration structures are built (for a TF that shows
-    /// every brick: the worst case), bytes.
-    pub peak_rss_bytes: Option<u64>,
-    /// `peak_rss_bytes` over the voxels' bytes (`voxel_bytes`).
-    pub peak_rss_over_voxel_bytes: Option<f64>,
-    pub preprocess_s: f64,
-    pub bricks: [usize; 3],
-    pub brick_count: usize,
-    pub voxel_bytes: u64,
-    pub storage_bytes: u64,
-    pub accel: AccelBytes,
-    pub accel_bytes: u64,
-    pub accel_percent: f64,
-}
-
-pub(crate) fn describe(
-    vol: &Volume,
-    r: &LoadReport,
-    load_s: f64,
-    preprocess_s: f64,
-    accel: &AccelBytes,
-) -> InfoOut {
-    let (lo, hi) = vol.stored_range();
-    let (vlo, vhi) = vol.value_range();
-    InfoOut {
-        input: String::new(),
-        format: r.format.clone(),
-        transfer_syntax: r.transfer_syntax.clone(),
-        modality: vol.metadata.modality.clone(),
-        description: vol.metadata.description.clone(),
-        dims: vol.dims(),
-        spacing: vol.spacing(),
-        world_from_voxel: vol.world_from_voxel().m,
-        dtype: r.dtype.clone(),
-        value_range: [vlo, vhi],
-        stored_range: [lo, hi],
-        encoding: [vol.encoding().slope, vol.encoding().intercept],
-        rescale: r.rescale,
-        series: r.series.clone(),
-        chosen_series: r.chosen_series,
-        files_read: r.files_read,
-        files_skipped: r.files_skipped.len(),
-        skipped: r
-            .files_skipped
-            .iter()
-            .map(|(p, w)| (p.display().to_string(), w.clone()))
-            .collect(),
-        notes: r.notes.clone(),
-        warnings: r.warnings.clone(),
-        load_s,
-        load_peak_rss_bytes: None,
-        peak_rss_bytes: None,
-        peak_rss_over_voxel_bytes: None,
-        preprocess_s,
-        bricks: vol.bricks().brick_counts(),
-        brick_count: vol.bricks().brick_count(),
-        voxel_bytes: vol.voxel_bytes(),
-        storage_bytes: vol.storage_bytes(),
-        accel: *accel,
-        accel_bytes: accel.total(),
-        accel_percent: 100.0 * accel.total() as f64 / vol.storage_bytes() as f64,
-    }
-}
-
-pub(crate) fn print_info(o: &InfoOut) {
+pub(crate) fn print_info(o: &brickcast_report::Info) {
     outln!("format          {}", o.format);
     if let Some(ts) = &o.transfer_syntax {
         outln!("transfer syntax {} ({})", ts.uid, ts.name);

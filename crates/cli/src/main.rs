@@ -278,7 +278,7 @@ fn render(a: RenderArgs) -> Result<()> {
         }
         let report = serde_json::json!({
             "input": a.input.input, "dims": vol.dims(), "load_s": load_s, "setup_s": setup_s,
-            "request": req, "frames": frames, "peak_rss_bytes": input::peak_rss_bytes(),
+            "request": req, "frames": frames, "peak_rss_bytes": brickcast_report::peak_rss_bytes(),
         });
         if a.json {
             outln!("{}", serde_json::to_string_pretty(&report)?);
@@ -323,27 +323,14 @@ fn info(a: InfoArgs) -> Result<()> {
     let t = std::time::Instant::now();
     let (vol, report) = a.input.load()?;
     let load_s = t.elapsed().as_secs_f64();
-    let peak = input::peak_rss_bytes();
+    let peak = brickcast_report::peak_rss_bytes();
     let t = std::time::Instant::now();
     let r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
-    // Acceleration bytes are reported at their worst case: every brick visible (a TF that shows everything).
-    let all = TransferFunction {
-        name: "all".into(),
-        units: brickcast_render::tf::Units::Fraction,
-        opacity: vec![[0.0, 1.0]],
-        color: vec![[0.0, 1.0, 1.0, 1.0]],
-        shading: Default::default(),
-    };
-    r.prepare(&all, ClassifyMode::Post, 1.0)?;
-    let accel = r.accel_bytes();
-    let mut out = input::describe(&vol, &report, load_s, preprocess_s, &accel);
+    let accel = brickcast_report::worst_case_accel(&r);
+    let mut out = brickcast_report::Info::new(&vol, &report, load_s, preprocess_s, &accel)
+        .with_peak_memory(peak);
     out.input = a.input.input.clone();
-    out.load_peak_rss_bytes = peak;
-    out.peak_rss_bytes = input::peak_rss_bytes();
-    out.peak_rss_over_voxel_bytes = out
-        .peak_rss_bytes
-        .map(|p| p as f64 / out.voxel_bytes as f64);
     if a.json {
         outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {

@@ -106,9 +106,13 @@ impl StoragePlan {
     /// Chooses the plan for samples in `[lo, hi]`: integers that fit keep their values (shifted when
     /// negative); wider ranges and floats are quantized to the full 16 bits.
     pub fn for_range(sample: SampleType, lo: f64, hi: f64) -> Self {
-        let (offset, scale) = if !sample.is_float() && lo >= 0.0 && hi <= 65535.0 {
+        Self::for_values(sample.is_float(), lo, hi)
+    }
+    /// [`StoragePlan::for_range`] for integer (`float` false) or floating-point samples of any width.
+    pub fn for_values(float: bool, lo: f64, hi: f64) -> Self {
+        let (offset, scale) = if !float && lo >= 0.0 && hi <= 65535.0 {
             (0.0, 1.0)
-        } else if !sample.is_float() && hi - lo <= 65535.0 {
+        } else if !float && hi - lo <= 65535.0 {
             (lo, 1.0)
         } else if hi > lo {
             (lo, 65535.0 / (hi - lo))

@@ -72,14 +72,7 @@ impl FormatError {
     /// The error and its causes on one line, `: `-separated (which file, which field, and why), as the
     /// command line prints it with `{:#}`.
     pub fn chain(&self) -> String {
-        let mut s = self.to_string();
-        let mut src = std::error::Error::source(self);
-        while let Some(c) = src {
-            s.push_str(": ");
-            s.push_str(&c.to_string());
-            src = c.source();
-        }
-        s
+        error_chain(self)
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
@@ -101,4 +94,20 @@ impl FormatError {
             source,
         }
     }
+}
+
+/// Any error and its causes on one line, `error: cause: cause …`, as the command line prints them.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        let t = c.to_string();
+        // A wrapper whose message already ends with its source's (`"…: {0}"`) is not repeated.
+        if !s.ends_with(&t) {
+            s.push_str(": ");
+            s.push_str(&t);
+        }
+        src = c.source();
+    }
+    s
 }

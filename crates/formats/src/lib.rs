@@ -6,6 +6,7 @@
 //! before anything is allocated, and every failure is a [`FormatError`] that names the file and the field.
 #![deny(unsafe_code)]
 
+pub mod array;
 mod convert;
 mod dicom;
 mod error;
@@ -18,9 +19,9 @@ mod util;
 mod write;
 
 use brickcast_volume::Volume;
-pub use convert::SampleType;
+pub use convert::{NonFinite, SampleType};
 pub use dicom::TransferSyntax;
-pub use error::FormatError;
+pub use error::{error_chain, FormatError};
 use std::path::{Path, PathBuf};
 pub use write::{write, write_type, WriteType};
 

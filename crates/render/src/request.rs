@@ -207,8 +207,13 @@ pub enum RequestError {
         needs: &'static str,
     },
     /// Not JSON of this type.
-    #[error("render request JSON: {0}")]
-    Json(#[from] serde_json::Error),
+    #[error("render request JSON: `{field}`: {source}")]
+    Json {
+        /// The field refused, as a path (`camera.azimuth`; `.` for the request itself).
+        field: String,
+        /// What serde said.
+        source: serde_json::Error,
+    },
 }
 
 fn out_of_range(
@@ -226,7 +231,11 @@ fn out_of_range(
 impl RenderRequest {
     /// Parses a request from JSON (unknown fields are errors) and validates it.
     pub fn from_json(text: &str) -> Result<Self, RequestError> {
-        let r: Self = serde_json::from_str(text)?;
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let r: Self = serde_path_to_error::deserialize(de).map_err(|e| RequestError::Json {
+            field: e.path().to_string(),
+            source: e.into_inner(),
+        })?;
         r.validate()?;
         Ok(r)
     }

@@ -46,6 +46,21 @@ pub struct Loaded {
 impl Loaded {
     /// Describes a loaded volume; `name` is what the page shows as its name.
     pub fn new(volume: Volume, report: &LoadReport, name: &str) -> Self {
+        let stats = Arc::new(brickcast_accel::BrickStats::build(volume.bricks()));
+        Self::shared(Arc::new(volume), stats, report, name)
+    }
+
+    /// [`Loaded::new`] of a volume held elsewhere too (the Python package's), with its pre-processing.
+    ///
+    /// # Panics
+    /// When `stats` are of another volume.
+    pub fn shared(
+        volume: Arc<Volume>,
+        stats: Arc<brickcast_accel::BrickStats>,
+        report: &LoadReport,
+        name: &str,
+    ) -> Self {
+        assert_eq!(stats.brick_count(), volume.bricks().brick_count());
         let (lo, hi) = volume.value_range();
         let info = VolumeInfo {
             name: name.into(),
@@ -60,10 +75,9 @@ impl Loaded {
             warnings: report.warnings.clone(),
         };
         let histogram = image::histogram(&volume);
-        let stats = Arc::new(brickcast_accel::BrickStats::build(volume.bricks()));
         Self {
             stats,
-            volume: Arc::new(volume),
+            volume,
             info,
             histogram,
         }

@@ -1,0 +1,422 @@
+"""brickcast: CPU volume rendering of large medical scans (CT, MR).
+
+Load anything the ``brickcast`` command line reads, or make a volume from a numpy array, and render it::
+
+    import brickcast as bc
+    vol = bc.load("scan/dicom")                  # DICOM folder/file, .nii(.gz), .nrrd/.nhdr, .mha/.mhd, raw
+    img = bc.render(vol, tf="ct-bone", size=(512, 512), azimuth=30)   # (H, W, 4) uint8 RGBA
+    r = bc.Renderer(vol, tf="ct-soft-tissue")    # keeps classification and caches between frames
+    frames = [r.render(azimuth=a) for a in range(0, 360, 10)]
+
+Every render setting is a field of the renderer's one render request type (``brickcast.default_request()``
+lists them with their defaults); the keyword arguments here map onto it, with PyVista's names where they
+overlap (``blending``, ``shade``, ``opacity``, ``clim``, ``ambient``, ``diffuse``, ``specular``,
+``specular_power``). Loading and rendering release the GIL; several threads may render at once.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _native
+from ._errors import (
+    BrickcastWarning,
+    Error,
+    InvalidArray,
+    InvalidRequest,
+    ReadError,
+    ResourceError,
+)
+from ._native import TransferFunction, Volume
+
+__all__ = [
+    "BrickcastWarning",
+    "Error",
+    "Image",
+    "InvalidArray",
+    "InvalidRequest",
+    "ReadError",
+    "Renderer",
+    "ResourceError",
+    "TransferFunction",
+    "Volume",
+    "default_request",
+    "load",
+    "presets",
+    "render",
+    "view",
+]
+
+__version__: str = _native.__version__
+
+TfLike = Union[str, "os.PathLike[str]", TransferFunction, Mapping[str, Any]]
+
+
+def presets() -> list:
+    """The names of the built-in transfer functions (``ct-bone``, ``ct-soft-tissue``, ...)."""
+    return list(_native.presets())
+
+
+def default_request() -> Dict[str, Any]:
+    """The render request with every field at its default: what a frame is when nothing is given."""
+    return json.loads(_native.default_request())
+
+
+def _stderr_bar(done: int, total: int) -> None:
+    width = 40
+    filled = width if total == 0 else width * done // total
+    sys.stderr.write("\rloading [%s%s] %d/%d" % ("=" * filled, " " * (width - filled), done, total))
+    if done >= total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def load(
+    path: Union[str, "os.PathLike[str]"],
+    *,
+    series: Optional[int] = None,
+    resample: bool = True,
+    raw_dims: Optional[Tuple[int, int, int]] = None,
+    raw_type: str = "u16",
+    raw_endian: str = "little",
+    spacing: Optional[Sequence[float]] = None,
+    max_mib: Optional[int] = None,
+    progress: Union[bool, Callable[[int, int], None], None] = None,
+) -> Volume:
+    """Reads a scan: a DICOM folder or file (every transfer syntax the CLI reads), ``.nii``/``.nii.gz``,
+    ``.nrrd``/``.nhdr``, ``.mha``/``.mhd``, a raw file (with ``raw_dims``), or ``"demo"`` /
+    ``"demo:XxYxZ"`` for the built-in phantom.
+
+    ``series`` picks a DICOM series (as ``vol.info["series"]`` lists them; default: the one with the most
+    slices); ``resample=False`` refuses variable slice spacing instead of resampling it; ``spacing`` (mm)
+    overrides the file's; ``max_mib`` is the largest volume to allocate. ``progress`` is ``True`` for a bar
+    on stderr or a callable ``progress(done, total)`` (called from loader threads, at most once per percent).
+
+    Raises ``ReadError`` (an ``OSError``) when the scan cannot be read and ``InvalidRequest`` (a
+    ``ValueError``) for refused options. Warnings about the scan are issued as ``BrickcastWarning``.
+    """
+    kw: Dict[str, Any] = {}
+    if max_mib is not None:
+        kw["max_mib"] = max_mib
+    cb = _stderr_bar if progress is True else (progress or None)
+    return _native.load(
+        os.fspath(path),
+        series=series,
+        resample=resample,
+        raw_dims=tuple(raw_dims) if raw_dims is not None else None,
+        raw_type=raw_type,
+        raw_endian=raw_endian,
+        spacing=list(spacing) if spacing is not None else None,
+        progress=cb,
+        **kw,
+    )
+
+
+class Image(np.ndarray):
+    """A rendered frame: a numpy array ``(H, W, 4)``, RGBA ``uint8`` (colour premultiplied, as composited over
+    black) or linear ``float32``, that shows itself in Jupyter and knows how it was made.
+
+    Attributes: ``request`` (the render request, a dict), ``zoom`` (pixels per voxel), ``isa`` (the
+    instruction set it ran on), ``frame_s`` (seconds the frame took, GIL released) and ``counters`` (the
+    renderer's counters: samples, bricks, pre-render and render seconds).
+    """
+
+    request: Dict[str, Any]
+    zoom: float
+    isa: str
+    frame_s: float
+    counters: Dict[str, Any]
+
+    def __array_finalize__(self, obj: Any) -> None:
+        for k in ("request", "zoom", "isa", "frame_s", "counters"):
+            setattr(self, k, getattr(obj, k, None))
+
+    def to_uint8(self) -> np.ndarray:
+        """The frame as a plain ``(H, W, 4)`` ``uint8`` array (a float frame quantized as the PNG writer does)."""
+        a = np.asarray(self)
+        if a.dtype == np.uint8:
+            return a
+        return (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+    def png(self, alpha: bool = True) -> bytes:
+        """The frame as PNG bytes: RGBA, or RGB composited over black (what ``brickcast render`` writes) when
+        ``alpha`` is false."""
+        a = self.to_uint8()
+        if not alpha:
+            a = a[..., :3]
+        return bytes(_native.encode_png(np.ascontiguousarray(a)))
+
+    def save(self, path: Union[str, "os.PathLike[str]"], alpha: bool = False) -> None:
+        """Writes the frame as a PNG (RGB over black by default, as ``brickcast render`` does)."""
+        with open(path, "wb") as f:
+            f.write(self.png(alpha=alpha))
+
+    def _repr_png_(self) -> bytes:
+        return self.png(alpha=False)
+
+
+# Keyword arguments that are fields of the camera, of the request, or PyVista's names for them.
+_CAMERA = ("projection", "azimuth", "elevation", "roll", "zoom", "pan")
+_FIELDS = (
+    "step",
+    "gradient",
+    "shading",
+    "classification",
+    "mode",
+    "skip",
+    "gradient_cache",
+    "isa",
+    "threads",
+    "ert",
+    "jitter",
+    "reference",
+    "tile",
+)
+_ALIASES = {"shade": "shading", "blending": "mode"}
+_SHADING = ("ambient", "diffuse", "specular", "specular_power")
+
+
+def _resolve_tf(tf: Any) -> Union[str, TransferFunction]:
+    """A preset name or a ``TransferFunction`` from what the user gave (a name, a JSON file, a dict)."""
+    if isinstance(tf, TransferFunction):
+        return tf
+    if isinstance(tf, Mapping):
+        return TransferFunction.from_json(json.dumps(dict(tf)))
+    if isinstance(tf, (str, os.PathLike)):
+        s = os.fspath(tf)
+        if s in _native.presets():
+            return s
+        if os.path.isfile(s):
+            with open(s, encoding="utf-8") as f:
+                return TransferFunction.from_json(f.read())
+        raise InvalidRequest(
+            "`%s` is neither a preset (%s) nor a file" % (s, ", ".join(_native.presets()))
+        )
+    raise InvalidRequest("tf must be a preset name, a JSON file, a dict or a TransferFunction, not %r" % type(tf).__name__)
+
+
+_OPACITY_CURVES: Dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "linear": lambda x: x,
+    "linear_r": lambda x: 1.0 - x,
+    "geom": lambda x: np.geomspace(1e-6, 1.0, x.size),
+    "geom_r": lambda x: np.geomspace(1e-6, 1.0, x.size)[::-1],
+    "sigmoid": lambda x: 1.0 / (1.0 + np.exp(-10.0 * (x - 0.5))),
+    "sigmoid_r": lambda x: 1.0 / (1.0 + np.exp(10.0 * (x - 0.5))),
+}
+
+
+def _with_opacity(
+    tf: Union[str, TransferFunction],
+    volume: Volume,
+    opacity: Any,
+    clim: Optional[Sequence[float]],
+) -> TransferFunction:
+    """PyVista's ``opacity`` (a curve's name or opacities spread evenly over ``clim``) over ``tf``'s colours."""
+    base = TransferFunction.preset(tf) if isinstance(tf, str) else tf
+    lo, hi = (float(clim[0]), float(clim[1])) if clim is not None else volume.value_range
+    if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+        raise InvalidRequest("clim %r must be two finite values, low < high" % ((lo, hi),))
+    if isinstance(opacity, str):
+        if opacity not in _OPACITY_CURVES:
+            raise InvalidRequest(
+                "opacity `%s` is not one of %s (or give a sequence of opacities)" % (opacity, ", ".join(_OPACITY_CURVES))
+            )
+        alphas = _OPACITY_CURVES[opacity](np.linspace(0.0, 1.0, 256))
+    else:
+        alphas = np.asarray(opacity, dtype=np.float64).ravel()
+        if alphas.size == 1:
+            alphas = np.repeat(alphas, 2)
+    if alphas.size == 0 or not np.all(np.isfinite(alphas)):
+        raise InvalidRequest("opacity must be finite values in 0..1")
+    xs = np.linspace(lo, hi, alphas.size)
+    colors = base.colors
+    if base.units == "fraction":
+        vlo, vhi = volume.value_range
+        colors = [(vlo + x * (vhi - vlo), r, g, b) for (x, r, g, b) in colors]
+    tf2 = TransferFunction(
+        [(float(x), float(a)) for x, a in zip(xs, alphas)],
+        colors,
+        units="data",
+        name="%s+opacity" % base.name,
+    )
+    return tf2.with_shading(**base.shading)
+
+
+def _check_finite(key: str, value: Any) -> None:
+    """JSON has no NaN or infinity: a non-finite number is refused here, by name."""
+    values = value if isinstance(value, (list, tuple)) else [value]
+    for v in values:
+        if isinstance(v, (float, np.floating)) and not np.isfinite(v):
+            raise InvalidRequest("`%s` = %r is not a finite number" % (key, value))
+
+
+def _request(volume: Volume, tf: Any, settings: Mapping[str, Any], base: Optional[Mapping[str, Any]] = None) -> str:
+    """The render request's JSON for ``settings`` over ``base`` (a request dict; default: the defaults)."""
+    req: Dict[str, Any] = json.loads(json.dumps(dict(base))) if base else {}
+    camera: Dict[str, Any] = dict(req.get("camera", {}))
+    shading: Dict[str, Any] = {}
+    opacity = clim = None
+    for key, value in settings.items():
+        if value is None:
+            continue
+        key = _ALIASES.get(key, key)
+        _check_finite(key, value)
+        if key == "size":
+            try:
+                w, h = value
+            except (TypeError, ValueError):
+                raise InvalidRequest("size %r is not (width, height)" % (value,)) from None
+            req["width"], req["height"] = int(w), int(h)
+        elif key in ("width", "height"):
+            req[key] = int(value)
+        elif key in _CAMERA:
+            camera[key] = list(value) if key == "pan" else value
+        elif key in _FIELDS:
+            req[key] = value
+        elif key in _SHADING:
+            shading[key] = float(value)
+        elif key == "opacity":
+            opacity = value
+        elif key == "clim":
+            clim = value
+        else:
+            raise InvalidRequest(
+                "unknown setting `%s` (the render request's fields: %s; PyVista's names: %s)"
+                % (key, ", ".join(("size",) + _CAMERA + _FIELDS), ", ".join(tuple(_ALIASES) + _SHADING + ("opacity", "clim")))
+            )
+    if camera:
+        req["camera"] = camera
+    if tf is not None or opacity is not None or shading:
+        t = _resolve_tf(tf if tf is not None else req.get("tf", "ct-bone"))
+        if opacity is not None:
+            t = _with_opacity(t, volume, opacity, clim)
+        elif clim is not None:
+            raise InvalidRequest("clim is the range `opacity` is spread over; give opacity too")
+        if shading:
+            t = (TransferFunction.preset(t) if isinstance(t, str) else t).with_shading(**shading)
+        req["tf"] = t if isinstance(t, str) else json.loads(t.to_json())
+    elif clim is not None:
+        raise InvalidRequest("clim is the range `opacity` is spread over; give opacity too")
+    # numpy scalars (np.float32(30)) are numbers too.
+    try:
+        return json.dumps(req, allow_nan=False, default=lambda o: o.item() if isinstance(o, np.generic) else str(o))
+    except ValueError as e:
+        raise InvalidRequest("render request: %s" % e) from None
+
+
+def _image(array: np.ndarray, meta: str, request: str) -> Image:
+    img = array.view(Image)
+    m = json.loads(meta)
+    img.request = json.loads(request)
+    img.zoom, img.isa, img.frame_s, img.counters = m["zoom"], m["isa"], m["frame_s"], m["counters"]
+    return img
+
+
+def render(
+    volume: Volume,
+    tf: Optional[TfLike] = None,
+    *,
+    size: Optional[Tuple[int, int]] = None,
+    azimuth: Optional[float] = None,
+    elevation: Optional[float] = None,
+    roll: Optional[float] = None,
+    zoom: Union[float, str, None] = None,
+    pan: Optional[Tuple[float, float]] = None,
+    step: Optional[float] = None,
+    gradient: Optional[str] = None,
+    shade: Optional[bool] = None,
+    classification: Optional[str] = None,
+    blending: Optional[str] = None,
+    skip: Optional[str] = None,
+    gradient_cache: Optional[str] = None,
+    isa: Optional[str] = None,
+    threads: Optional[int] = None,
+    ert: Optional[float] = None,
+    jitter: Optional[int] = None,
+    reference: Optional[bool] = None,
+    tile: Optional[int] = None,
+    opacity: Any = None,
+    clim: Optional[Tuple[float, float]] = None,
+    ambient: Optional[float] = None,
+    diffuse: Optional[float] = None,
+    specular: Optional[float] = None,
+    specular_power: Optional[float] = None,
+    request: Optional[Mapping[str, Any]] = None,
+    dtype: str = "uint8",
+    **settings: Any,
+) -> Image:
+    """Renders one frame of ``volume``; returns an ``Image`` ``(H, W, 4)`` (``uint8`` RGBA, or linear
+    ``float32`` for ``dtype="float32"``). The same frame as ``brickcast render`` with the same settings,
+    pixel for pixel.
+
+    ``tf``: a preset name (``brickcast.presets()``), a transfer function JSON file, a dict of that JSON or a
+    ``TransferFunction``; default ``ct-bone``. ``size`` is ``(width, height)`` pixels (default 512 x 512).
+    Camera: ``azimuth`` about the superior axis (90 = from the patient's left), ``elevation`` (positive looks
+    down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels). ``step`` is the
+    sample distance in voxels; ``gradient`` ``"neumann"``/``"central"``...; ``shade`` Blinn-Phong shading;
+    ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"``; ``skip``
+    ``"none"``/``"bricks"``/``"octree"``/``"all"``; ``gradient_cache`` ``"none"``/``"cell"``/``"brick"``;
+    ``isa`` ``"auto"``/``"scalar"``/``"avx2"``/``"avx512"``; ``threads``; ``ert`` (early ray termination
+    opacity); ``jitter`` (a seed); ``reference`` (the plain reference renderer); ``tile`` (pixels).
+
+    PyVista's ``opacity`` (a curve name such as ``"linear"`` or ``"sigmoid"``, or opacities spread evenly over
+    ``clim``, default the value range) replaces the transfer function's opacity; ``ambient``, ``diffuse``,
+    ``specular`` and ``specular_power`` its shading. ``request`` is a render request dict to start from.
+
+    Raises ``InvalidRequest`` (a ``ValueError``) for a refused setting.
+    """
+    s = dict(
+        size=size, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, pan=pan, step=step,
+        gradient=gradient, shading=shade, classification=classification, mode=blending, skip=skip,
+        gradient_cache=gradient_cache, isa=isa, threads=threads, ert=ert, jitter=jitter, reference=reference,
+        tile=tile, opacity=opacity, clim=clim, ambient=ambient, diffuse=diffuse, specular=specular,
+        specular_power=specular_power,
+    )
+    s.update(settings)
+    req = _request(volume, tf, s, request)
+    array, meta = volume.render(req, dtype)
+    return _image(array, meta, req)
+
+
+class Renderer:
+    """Renders frames of one volume with settings kept between them (``Renderer(vol, tf="ct-bone",
+    size=(256, 256))``, then ``r.render(azimuth=a)``); the classification, its caches and the per-thread
+    scratch stay warm. The settings are those of ``brickcast.render``; a frame's keyword arguments override
+    them for that frame. Frames may be rendered from several threads at once.
+    """
+
+    def __init__(self, volume: Volume, tf: Optional[TfLike] = None, **settings: Any) -> None:
+        self.volume = volume
+        # Checked now: a refused setting is an error here, not at the first frame.
+        self._base = json.loads(_request(volume, tf, settings))
+        self._native = _native.Renderer(volume)
+
+    @property
+    def request(self) -> Dict[str, Any]:
+        """The render request every frame starts from."""
+        return json.loads(json.dumps(self._base))
+
+    def render(self, tf: Optional[TfLike] = None, *, dtype: str = "uint8", **settings: Any) -> Image:
+        """Renders a frame: the renderer's settings with ``settings`` (and ``tf``) changed for this frame."""
+        req = _request(self.volume, tf, {_ALIASES.get(k, k): v for k, v in settings.items()}, self._base)
+        array, meta = self._native.render(req, dtype)
+        return _image(array, meta, req)
+
+
+def view(
+    volume: Volume,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    name: Optional[str] = None,
+    root: Union[str, "os.PathLike[str]", None] = None,
+) -> str:
+    """Starts the web viewer over ``volume`` on a background thread and returns its URL (loopback unless
+    ``host`` says otherwise; ``port`` 0 picks a free one; ``name`` is what the page calls the scan; ``root`` a
+    folder whose scans the page's Open… may read, as ``brickcast view --root``). The server runs until the
+    interpreter exits."""
+    return _native.view(volume, host=host, port=port, name=name, root=os.fspath(root) if root is not None else None)
