@@ -41,13 +41,17 @@ def cli_frames(cli, inp, tf, size, azimuths):
 
 
 def python_frames(vol, tf, size, azimuths):
+    """Wall times of `Renderer.render` and, per frame, the part outside the renderer (JSON, numpy, wrapping)
+    over the renderer's own time."""
     r = bc.Renderer(vol, tf, size=(size, size))
-    out = []
+    out, overhead = [], []
     for a in azimuths:
         t = time.perf_counter()
-        r.render(azimuth=a)
-        out.append(time.perf_counter() - t)
-    return out
+        img = r.render(azimuth=a)
+        wall = time.perf_counter() - t
+        out.append(wall)
+        overhead.append((wall - img.frame_s) / img.frame_s)
+    return out, overhead
 
 
 def python_render_frames(vol, tf, size, azimuths):
@@ -133,11 +137,11 @@ def pyvista_frames(vol, tf_name, size, azimuths, step, mapper):
         t = time.perf_counter()
         pl.render()
         out.append(time.perf_counter() - t)
-    shot = pl.screenshot(return_img=True)
+    shot = pl.screenshot(return_img=True)[..., :3]
     pl.close()
     # A frame that drew nothing would time nothing.
     assert shot.any(), "PyVista's frame is black"
-    return out
+    return out, shot
 
 
 def main():
@@ -148,21 +152,27 @@ def main():
     ap.add_argument("--frames", type=int, default=6)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--step", type=float, default=0.5)
+    ap.add_argument("--save", help="PNG: brickcast | PyVista fixed_point | reference, at the last azimuth")
     ap.add_argument("--cli", default=os.path.join(os.path.dirname(__file__), "..", "target", "release", "brickcast"))
     a = ap.parse_args()
     azimuths = [round(i * 360.0 / a.frames, 3) for i in range(a.frames)]
     vol = bc.load(a.input)
     print(f"## {a.input}, {a.tf}, {a.size}x{a.size}, step {a.step}, {a.frames} azimuths x {a.rounds} rounds\n")
-    cli, rend, fn = [], [], []
+    cli, rend, fn, over = [], [], [], []
     for _ in range(a.rounds):
         cli.append(median_after_first(cli_frames(a.cli, a.input, a.tf, a.size, azimuths)))
-        rend.append(median_after_first(python_frames(vol, a.tf, a.size, azimuths)))
+        walls, overhead = python_frames(vol, a.tf, a.size, azimuths)
+        rend.append(median_after_first(walls))
+        over += overhead[1:]
         fn.append(median_after_first(python_render_frames(vol, a.tf, a.size, azimuths)))
     c, r, f = min(cli), min(rend), min(fn)
-    print("| frame (median after the first, best round) | ms | / CLI |\n|---|---:|---:|")
+    print("| frame (median after the first, best of the alternated rounds) | ms | / CLI |\n|---|---:|---:|")
     print(f"| CLI `render --azimuths` (frame_s) | {c * 1e3:.1f} | 1.000 |")
     print(f"| `bc.Renderer.render` (wall, in Python) | {r * 1e3:.1f} | {r / c:.3f} |")
     print(f"| `bc.render` (wall, in Python) | {f * 1e3:.1f} | {f / c:.3f} |\n")
+    print(f"Python's own part of a `Renderer.render` call (wall minus the renderer's frame time, over the latter; "
+          f"same call, so free of the machine's noise between processes): median {statistics.median(over) * 100:.2f}%, "
+          f"max {max(over) * 100:.2f}% of {len(over)} frames.\n")
 
     print("| numpy -> Volume | MB | convert s | MB/s | / np.copy |\n|---|---:|---:|---:|---:|")
     for name, nbytes, conv, copy in conversion(vol, a.rounds + 1):
@@ -174,14 +184,29 @@ def main():
     except Exception as e:  # noqa: BLE001 - any import failure means PyVista does not run here
         print(f"PyVista: not run ({type(e).__name__}: {e})")
         return
-    print(f"| {a.size}x{a.size} frame, PyVista {pv.__version__} off-screen `add_volume` | ms | / bc.Renderer |\n|---|---:|---:|")
+    # The last azimuth's frames, for the side-by-side picture. No PSNR is claimed: PyVista's plotter places the
+    # camera a few pixels off brickcast's (image quality at equal step against the same VTK mapper is
+    # compare_vtk.py's measurement).
+    last = azimuths[-1]
+    ref = np.asarray(bc.render(vol, a.tf, size=(a.size, a.size), azimuth=last, step=0.0625))[..., :3]
+    ours = np.asarray(bc.render(vol, a.tf, size=(a.size, a.size), azimuth=last, step=a.step))[..., :3]
+    print(f"| {a.size}x{a.size} frame, off-screen | ms | / bc.Renderer |\n|---|---:|---:|")
+    print(f"| brickcast `bc.Renderer.render` | {r * 1e3:.1f} | 1.00x |")
+    shots = {}
     for mapper in ("fixed_point", "smart"):
         try:
-            best = min(median_after_first(pyvista_frames(vol, a.tf, a.size, azimuths, a.step, mapper))
-                       for _ in range(a.rounds))
-            print(f"| mapper=`{mapper}` | {best * 1e3:.1f} | {best / r:.2f}x |")
+            runs = [pyvista_frames(vol, a.tf, a.size, azimuths, a.step, mapper) for _ in range(a.rounds)]
+            best = min(median_after_first(t) for t, _ in runs)
+            shot = runs[-1][1]
+            shots[mapper] = shot
+            print(f"| PyVista {pv.__version__} `add_volume(mapper='{mapper}')` | {best * 1e3:.1f} | {best / r:.2f}x |")
         except Exception as e:  # noqa: BLE001
-            print(f"| mapper=`{mapper}` | failed: {type(e).__name__}: {e} | |")
+            print(f"| PyVista `add_volume(mapper='{mapper}')` | failed: {type(e).__name__}: {e} | |")
+    if a.save and "fixed_point" in shots:
+        # brickcast | PyVista (fixed_point) | brickcast at step 0.0625
+        row = np.concatenate([ours, shots["fixed_point"], ref], axis=1).astype(np.uint8)
+        with open(a.save, "wb") as f:
+            f.write(bytes(bc._native.encode_png(np.ascontiguousarray(row))))
 
 
 if __name__ == "__main__":

@@ -272,6 +272,15 @@ impl PyVolume {
             }
         };
         let t = std::time::Instant::now();
+        // Array-likes that are not arrays but make one (nibabel's ArrayProxy, memmaps of other libraries)
+        // are materialized by their own `__array__`; plain sequences are not guessed at.
+        let materialized;
+        let array = if array.cast::<PyUntypedArray>().is_err() && array.hasattr("__array__")? {
+            materialized = py.import("numpy")?.call_method1("asanyarray", (array,))?;
+            &materialized
+        } else {
+            array
+        };
         let arr = array.cast::<PyUntypedArray>().map_err(|_| {
             let ty = array
                 .get_type()
@@ -307,13 +316,15 @@ impl PyVolume {
         let zyx = match axes {
             "xyz" => false,
             "zyx" => true,
-            o => return Err(raise(
-                py,
-                ErrorKind::InvalidArray,
-                format!(
+            o => {
+                return Err(raise(
+                    py,
+                    ErrorKind::InvalidArray,
+                    format!(
                     "axes `{o}` are neither \"xyz\" (array[x, y, z]) nor \"zyx\" (array[z, y, x])"
                 ),
-            )),
+                ))
+            }
         };
         let (sp, world_from_voxel) = geometry(py, spacing, origin, direction, affine, space)?;
         let limit = max_mib.saturating_mul(1 << 20);

@@ -103,7 +103,7 @@ def test_refused_renderer_settings_fail_at_construction(vol):
 
 @pytest.mark.parametrize("array,match", [
     (np.array(3.0), "3-d array; this one has 0"),
-    (np.float32(3), "numpy array"),
+    (np.float32(3), "this one has 0"),
     (np.zeros((4, 4)), "this one has 2"),
     (np.zeros((2, 3, 4, 5)), "this one has 4"),
     (np.zeros((0, 4, 4)), "empty"),

@@ -41,7 +41,8 @@ def test_simpleitk_oblique_mr_renders_as_bc_load_does(data):
 def test_nibabel_ras_affine_renders_as_bc_load_does(data, rel):
     img = nib.load(data / rel)
     assert nib.aff2axcodes(img.affine) == ("R", "A", "S")
-    vol = bc.Volume(np.asanyarray(img.dataobj), affine=img.affine, space="RAS")
+    # nibabel's ArrayProxy is taken as it is (it makes its array).
+    vol = bc.Volume(img.dataobj, affine=img.affine, space="RAS")
     ref = bc.load(data / rel)
     np.testing.assert_array_equal(vol.world_from_voxel, ref.world_from_voxel)
     tf = "mr-default" if "mni" in rel else "ct-soft-tissue"
