@@ -102,6 +102,8 @@ where
         total,
         ..Default::default()
     };
+    // The allocation limit is checked before anything is read.
+    let mut b = BrickedVolumeBuilder::new(dims, limit_bytes)?;
     let plan = match T::FIXED {
         Some((lo, hi)) => StoragePlan::for_values(false, lo, hi),
         None => {
@@ -146,7 +148,6 @@ where
             StoragePlan::for_values(T::FLOAT, lo, hi)
         }
     };
-    let mut b = BrickedVolumeBuilder::new(dims, limit_bytes)?;
     // Fixed-range types are stored with a whole-number shift (a plan of scale 1).
     let shift = T::FIXED.map(|_| plan.offset as i32);
     debug_assert!(shift.is_none() || plan.scale == 1.0);

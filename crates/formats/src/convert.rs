@@ -115,21 +115,34 @@ impl StoragePlan {
         } else if !float && hi - lo <= 65535.0 {
             (lo, 1.0)
         } else if hi > lo {
-            (lo, 65535.0 / (hi - lo))
+            // Halved, so that a span wider than f64 (-1e308 ..= 1e308) stays finite; the quotient is the
+            // same as 65535 / (hi - lo) wherever that does not overflow.
+            (lo, 32767.5 / (hi * 0.5 - lo * 0.5))
         } else {
             (lo, 1.0)
         };
-        let top = ((hi - offset) * scale).round().clamp(0.0, 65535.0);
-        Self { offset, scale, top }
+        let mut plan = Self {
+            offset,
+            scale,
+            top: 65535.0,
+        };
+        plan.top = plan.scaled(hi).round().clamp(0.0, 65535.0);
+        plan
+    }
+    /// `(raw - offset) * scale`, computed on halves (exactly the same product wherever the difference does
+    /// not overflow; finite where it would).
+    #[inline]
+    fn scaled(&self, raw: f64) -> f64 {
+        (raw * 0.5 - self.offset * 0.5) * (self.scale * 2.0)
     }
     /// The stored value of a raw sample (NaN maps to 0, +inf to the top).
     #[inline]
     pub fn store(&self, raw: f64) -> u16 {
-        let v = ((raw - self.offset) * self.scale).round();
+        let v = self.scaled(raw).round();
         if v.is_nan() {
             0
         } else {
-            v.clamp(0.0, self.top) as u16
+            v.max(0.0).min(self.top) as u16
         }
     }
     /// The encoding of stored values given the file's `value = raw * slope + intercept`.
@@ -371,5 +384,11 @@ mod tests {
         assert_eq!(p.store(f64::NAN), 0);
         let e = p.encoding(1.0, 0.0);
         assert!((e.to_value(65535.0) - 1.0).abs() < 1e-9);
+        // A range wider than f64 can span is still a plan, not a NaN bound.
+        let p = StoragePlan::for_range(SampleType::F64, -1e308, 1e308);
+        assert_eq!(
+            (p.store(-1e308), p.store(0.0), p.store(1e308)),
+            (0, 32768, 65535)
+        );
     }
 }

@@ -12,7 +12,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 use rayon::prelude::*;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 
 /// Default allocation limit, MiB (the command line's `--max-mib` default).
 const DEFAULT_MAX_MIB: u64 = brickcast_formats::DEFAULT_LIMIT_BYTES >> 20;
@@ -28,7 +28,9 @@ const DEFAULT_MAX_MIB: u64 = brickcast_formats::DEFAULT_LIMIT_BYTES >> 20;
 /// voxel-to-world `affine`; `space="RAS"` for NIfTI/nibabel affines (turned into LPS). `rescale=(slope,
 /// intercept)`: data value = sample × slope + intercept, for a file's unscaled samples. 8- and 16-bit
 /// integers keep their values; wider integers and floats are stored in 16 bits over their range, as the file
-/// readers store them. Non-finite values are a `BrickcastWarning`. `brickcast.load` reads files.
+/// readers store them. Non-finite values are a `BrickcastWarning`. The `affine` maps (x, y, z) indices
+/// whatever `axes` says; `direction` must be orthonormal. The array must not change while it is read (the
+/// GIL is released then). `brickcast.load` reads files.
 #[pyclass(module = "brickcast._native", name = "Volume", frozen)]
 pub struct PyVolume {
     pub volume: Arc<Volume>,
@@ -198,6 +200,23 @@ fn geometry(
         Some(d) => floats(py, d, 9, "direction")?,
         None => vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
     };
+    // ITK's direction is orthonormal (the spacing is apart from it): a scaled matrix would scale twice.
+    let orthonormal = (0..3).all(|a| {
+        (0..3).all(|b| {
+            let dot: f64 = (0..3).map(|i| d[i * 3 + a] * d[i * 3 + b]).sum();
+            (dot - if a == b { 1.0 } else { 0.0 }).abs() < 1e-4
+        })
+    });
+    if !orthonormal {
+        return Err(raise(
+            py,
+            ErrorKind::InvalidArray,
+            format!(
+                "direction {d:?} is not orthonormal (a rotation or reflection; the voxel size goes in \
+                 `spacing`, or give a 4 x 4 `affine`)"
+            ),
+        ));
+    }
     // ITK's direction: row i is world axis i, column j index axis j.
     let cols: [[f64; 3]; 3] =
         std::array::from_fn(|j| std::array::from_fn(|i| d[i * 3 + j] * sp[j] * flip[i]));
@@ -209,9 +228,10 @@ fn geometry(
 }
 
 /// Builds the volume from `view` (axes x, y, z) without the GIL.
-fn convert<T: ArraySample + Element>(
+fn convert<T: Element + Copy + Sync, U: ArraySample>(
     py: Python<'_>,
     view: ArrayView3<'_, T>,
+    sample: impl Fn(T) -> U + Sync,
     rescale: [f64; 2],
     spacing: [f64; 3],
     world_from_voxel: Mat4,
@@ -225,7 +245,7 @@ fn convert<T: ArraySample + Element>(
     let r = py.detach(|| {
         volume_from_rows(
             dims,
-            |y, z| view.slice(s![.., y, z]).into_iter().copied(),
+            |y, z| view.slice(s![.., y, z]).into_iter().map(|&v| sample(v)),
             rescale,
             spacing,
             world_from_voxel,
@@ -255,21 +275,21 @@ impl PyVolume {
         affine: Option<&Bound<'_, PyAny>>,
         space: &str,
         axes: &str,
-        rescale: Option<(f64, f64)>,
+        rescale: Option<&Bound<'_, PyAny>>,
         max_mib: u64,
     ) -> PyResult<Self> {
         let rescale = match rescale {
             None => [1.0, 0.0],
-            Some((m, b)) if m.is_finite() && b.is_finite() && m != 0.0 => [m, b],
-            Some(r) => {
-                return Err(raise(
-                    py,
-                    ErrorKind::InvalidArray,
-                    format!(
-                        "rescale {r:?} is not (slope, intercept), finite with a non-zero slope"
-                    ),
-                ))
-            }
+            Some(r) => match floats(py, r, 2, "rescale")?[..] {
+                [m, b] if m != 0.0 => [m, b],
+                _ => {
+                    return Err(raise(
+                        py,
+                        ErrorKind::InvalidArray,
+                        "rescale is (slope, intercept) with a non-zero slope".into(),
+                    ))
+                }
+            },
         };
         let t = std::time::Instant::now();
         // Array-likes that are not arrays but make one (nibabel's ArrayProxy, memmaps of other libraries)
@@ -329,25 +349,62 @@ impl PyVolume {
         let (sp, world_from_voxel) = geometry(py, spacing, origin, direction, affine, space)?;
         let limit = max_mib.saturating_mul(1 << 20);
         let dtype = arr.dtype();
+        // A numpy bool may hold any byte (`u8_array.view(bool)`), which a Rust `bool` must not: bools are read
+        // as their bytes, non-zero meaning true.
+        let is_bool = dtype.is_equiv_to(&numpy::dtype::<bool>(py));
+        let bytes;
+        let array = if is_bool {
+            bytes = array.call_method1("view", ("uint8",))?;
+            &bytes
+        } else {
+            array
+        };
         macro_rules! try_types {
-            ($($t:ty),*) => {{
+            ($($t:ty => $name:literal),*) => {{
                 $(
-                    if dtype.is_equiv_to(&numpy::dtype::<$t>(py)) {
+                    if !is_bool && dtype.is_equiv_to(&numpy::dtype::<$t>(py)) {
                         let a = array.cast::<PyArray3<$t>>()?;
                         let ro = a.try_readonly().map_err(|e| {
                             raise(py, ErrorKind::InvalidArray, format!("the array cannot be read: {e}"))
                         })?;
                         let view = ro.as_array();
                         let view = if zyx { view.reversed_axes() } else { view };
-                        Some(convert::<$t>(py, view, rescale, sp, world_from_voxel, limit)?)
+                        Some((convert(py, view, |v: $t| v, rescale, sp, world_from_voxel, limit)?, $name))
                     } else
                 )*
                 { None }
             }};
         }
-        let Some((vol, non_finite)) =
-            try_types!(bool, u8, i8, u16, i16, u32, i32, u64, i64, f32, f64)
-        else {
+        let bool_volume = if is_bool {
+            let a = array.cast::<PyArray3<u8>>()?;
+            let ro = a.try_readonly().map_err(|e| {
+                raise(
+                    py,
+                    ErrorKind::InvalidArray,
+                    format!("the array cannot be read: {e}"),
+                )
+            })?;
+            let view = ro.as_array();
+            let view = if zyx { view.reversed_axes() } else { view };
+            Some((
+                convert(
+                    py,
+                    view,
+                    |v: u8| (v != 0) as u8,
+                    rescale,
+                    sp,
+                    world_from_voxel,
+                    limit,
+                )?,
+                "bool",
+            ))
+        } else {
+            None
+        };
+        let Some(((vol, non_finite), dtype_name)) = bool_volume.or(try_types!(
+            u8 => "u8", i8 => "i8", u16 => "u16", i16 => "i16", u32 => "u32", i32 => "i32",
+            u64 => "u64", i64 => "i64", f32 => "f32", f64 => "f64"
+        )) else {
             let name = dtype.str().map(|s| s.to_string()).unwrap_or_default();
             return Err(raise(
                 py,
@@ -358,14 +415,17 @@ impl PyVolume {
                 ),
             ));
         };
-        let dtype_name = dtype
-            .typeobj()
-            .name()
-            .map(|n| n.to_string())
-            .unwrap_or_default();
+        let (lo, hi) = vol.value_range();
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(raise(
+                py,
+                ErrorKind::InvalidArray,
+                "the values span more than a float64 holds (their range overflows); scale them down".into(),
+            ));
+        }
         let mut report = LoadReport {
             format: "numpy".into(),
-            dtype: dtype_name,
+            dtype: dtype_name.into(),
             rescale,
             ..Default::default()
         };
@@ -428,8 +488,9 @@ impl PyVolume {
         py.import("json")?.call_method1("loads", (text,))
     }
 
-    /// Renders `request` (a render request's JSON) with this volume's own renderer; see `Renderer.render`.
-    #[pyo3(signature = (request, dtype = "uint8"))]
+    /// Renders `request` (a render request's JSON) with this volume's own renderer; see `Renderer.render`
+    /// (`brickcast.render` is the public way).
+    #[pyo3(name = "_render", signature = (request, dtype = "uint8"))]
     fn render<'py>(
         &self,
         py: Python<'py>,
@@ -589,35 +650,63 @@ pub fn load(
         data_root: None,
     };
     let input = path.to_string_lossy().into_owned();
-    // The callback runs on loader threads, with the GIL taken for the call; at most once per percent. Its
-    // first exception is raised after the load.
-    let failed: Mutex<Option<PyErr>> = Mutex::new(None);
-    let last = Mutex::new(u64::MAX);
-    let report = |done: u64, total: u64| {
-        let Some(cb) = &progress else { return };
-        let pct = done.saturating_mul(100).checked_div(total).unwrap_or(100);
-        {
-            let mut l = last.lock().unwrap_or_else(|e| e.into_inner());
-            if *l == pct {
-                return;
-            }
-            *l = pct;
+    let t = std::time::Instant::now();
+    let r = match &progress {
+        None => {
+            py.detach(|| brickcast_formats::load(&input, &opts, &brickcast_formats::no_progress))
         }
-        let mut f = failed.lock().unwrap_or_else(|e| e.into_inner());
-        if f.is_none() {
-            Python::attach(|py| {
-                if let Err(e) = cb.call1(py, (done, total)) {
-                    *f = Some(e);
+        Some(cb) => {
+            // The loader's threads send their progress here; this thread, the caller's, calls the callback
+            // in order (at most once per percent), so the callback may use brickcast itself, and Ctrl-C is
+            // seen. Its first exception (or the interrupt) is raised once the load has ended.
+            let (tx, rx) = std::sync::mpsc::channel::<(u64, u64)>();
+            // Only this thread receives; the mutex makes the receiver shareable with `detach`.
+            let rx = std::sync::Mutex::new(rx);
+            let mut failed: Option<PyErr> = None;
+            let r = std::thread::scope(|s| {
+                let (input, opts) = (&input, &opts);
+                let loader = s.spawn(move || {
+                    let send = |done: u64, total: u64| {
+                        let _ = tx.send((done, total));
+                    };
+                    brickcast_formats::load(input, opts, &send)
+                });
+                let mut last = None;
+                loop {
+                    let msg = py.detach(|| {
+                        rx.lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .recv_timeout(std::time::Duration::from_millis(100))
+                    });
+                    match msg {
+                        Ok((done, total)) => {
+                            let pct = done.saturating_mul(100).checked_div(total).unwrap_or(100);
+                            if failed.is_none() && last.is_none_or(|l| pct > l) {
+                                last = Some(pct);
+                                if let Err(e) = cb.call1(py, (done, total)) {
+                                    failed = Some(e);
+                                }
+                            }
+                        }
+                        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                    }
+                    if failed.is_none() {
+                        failed = py.check_signals().err();
+                    }
                 }
+                py.detach(|| loader.join())
             });
+            if let Some(e) = failed {
+                return Err(e);
+            }
+            match r {
+                Ok(r) => r,
+                Err(p) => std::panic::resume_unwind(p),
+            }
         }
     };
-    let t = std::time::Instant::now();
-    let r = py.detach(|| brickcast_formats::load(&input, &opts, &report));
     let load_s = t.elapsed().as_secs_f64();
-    if let Some(e) = failed.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        return Err(e);
-    }
     let (vol, rep) = r.map_err(|e| errors::format(py, &e))?;
     if !rep.warnings.is_empty() {
         let category = py

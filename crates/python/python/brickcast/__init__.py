@@ -76,6 +76,13 @@ def _stderr_bar(done: int, total: int) -> None:
     sys.stderr.flush()
 
 
+def _count(name: str, value: Any) -> int:
+    """A non-negative whole number, or ``InvalidRequest`` naming the argument."""
+    if isinstance(value, (bool, float)) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InvalidRequest("`%s` = %r is not a non-negative whole number" % (name, value))
+    return int(value)
+
+
 def load(
     path: Union[str, "os.PathLike[str]"],
     *,
@@ -102,7 +109,16 @@ def load(
     """
     kw: Dict[str, Any] = {}
     if max_mib is not None:
-        kw["max_mib"] = max_mib
+        kw["max_mib"] = _count("max_mib", max_mib)
+    if series is not None:
+        series = _count("series", series)
+    if raw_dims is not None:
+        try:
+            raw_dims = tuple(_count("raw_dims", d) for d in raw_dims)
+        except TypeError:
+            raise InvalidRequest("raw_dims %r is not (x, y, z)" % (raw_dims,)) from None
+        if len(raw_dims) != 3:
+            raise InvalidRequest("raw_dims %r is not (x, y, z)" % (raw_dims,))
     cb = _stderr_bar if progress is True else (progress or None)
     return _native.load(
         os.fspath(path),
@@ -269,13 +285,20 @@ def _request(volume: Volume, tf: Any, settings: Mapping[str, Any], base: Optiona
         if key == "size":
             try:
                 w, h = value
+                req["width"], req["height"] = _count("size", w), _count("size", h)
             except (TypeError, ValueError):
-                raise InvalidRequest("size %r is not (width, height)" % (value,)) from None
-            req["width"], req["height"] = int(w), int(h)
+                raise InvalidRequest("size %r is not (width, height) in pixels" % (value,)) from None
         elif key in ("width", "height"):
-            req[key] = int(value)
+            req[key] = _count(key, value)
+        elif key == "pan":
+            try:
+                x, y = value
+                camera["pan"] = [float(x), float(y)]
+            except (TypeError, ValueError):
+                raise InvalidRequest("pan %r is not (x, y) in pixels" % (value,)) from None
+            _check_finite("pan", camera["pan"])
         elif key in _CAMERA:
-            camera[key] = list(value) if key == "pan" else value
+            camera[key] = value
         elif key in _FIELDS:
             req[key] = value
         elif key in _SHADING:
@@ -379,7 +402,7 @@ def render(
     )
     s.update(settings)
     req = _request(volume, tf, s, request)
-    array, meta = volume.render(req, dtype)
+    array, meta = volume._render(req, dtype)
     return _image(array, meta, req)
 
 
@@ -401,9 +424,17 @@ class Renderer:
         """The render request every frame starts from."""
         return json.loads(json.dumps(self._base))
 
-    def render(self, tf: Optional[TfLike] = None, *, dtype: str = "uint8", **settings: Any) -> Image:
-        """Renders a frame: the renderer's settings with ``settings`` (and ``tf``) changed for this frame."""
-        req = _request(self.volume, tf, {_ALIASES.get(k, k): v for k, v in settings.items()}, self._base)
+    def render(
+        self,
+        tf: Optional[TfLike] = None,
+        *,
+        dtype: str = "uint8",
+        request: Optional[Mapping[str, Any]] = None,
+        **settings: Any,
+    ) -> Image:
+        """Renders a frame: the renderer's settings (or ``request``, a render request dict) with ``settings``
+        (and ``tf``) changed for this frame."""
+        req = _request(self.volume, tf, settings, request if request is not None else self._base)
         array, meta = self._native.render(req, dtype)
         return _image(array, meta, req)
 
@@ -418,5 +449,8 @@ def view(
     """Starts the web viewer over ``volume`` on a background thread and returns its URL (loopback unless
     ``host`` says otherwise; ``port`` 0 picks a free one; ``name`` is what the page calls the scan; ``root`` a
     folder whose scans the page's Open… may read, as ``brickcast view --root``). The server runs until the
-    interpreter exits."""
+    interpreter exits (there is no stop: each call keeps its own server and its reference to the volume)."""
+    port = _count("port", port)
+    if port > 65535:
+        raise InvalidRequest("port %d is not 0 ..= 65535" % port)
     return _native.view(volume, host=host, port=port, name=name, root=os.fspath(root) if root is not None else None)

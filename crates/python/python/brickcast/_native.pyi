@@ -19,6 +19,8 @@ class Volume:
     ``direction`` (3 × 3, or SimpleITK's flat 9-tuple; column j is index axis j in patient coordinates), or
     a 4 × 4 voxel-to-world ``affine``; ``space="RAS"`` for NIfTI/nibabel affines (converted to LPS).
     ``rescale=(slope, intercept)``: data value = array × slope + intercept (a file's unscaled samples).
+    The ``affine`` maps (x, y, z) indices whatever ``axes`` says; ``direction`` must be orthonormal. The
+    array must not change while it is read (the GIL is released then).
     8- and 16-bit integers keep their values; wider integers and floats are stored in 16 bits over their
     range, as the file readers store them. Non-finite values warn (``BrickcastWarning``).
     """
@@ -53,7 +55,7 @@ class Volume:
         """What ``brickcast info --json`` prints: format, geometry, values, series, bricks, acceleration bytes."""
     def to_numpy(self, axes: str = "xyz") -> np.ndarray:
         """The voxels in data units, ``array[x, y, z]`` (Fortran order) or ``array[z, y, x]`` (``"zyx"``)."""
-    def render(self, request: str, dtype: str = "uint8") -> Tuple[np.ndarray, str]:
+    def _render(self, request: str, dtype: str = "uint8") -> Tuple[np.ndarray, str]:
         """Renders a render request's JSON with the volume's own renderer; ``brickcast.render`` wraps it."""
     def save(self, path: Union[str, PathLike]) -> None:
         """Writes the volume as MetaImage (.mha) or NRRD (.nrrd) in data units (``brickcast convert``)."""

@@ -50,6 +50,12 @@ def test_refused_reader_options(data):
         bc.load(p, raw_dims=(64, 64, 1), spacing=(1, -1, 1))
     with pytest.raises(bc.ReadError):
         bc.load(p, raw_dims=(640, 640, 10))
+    with pytest.raises(bc.InvalidRequest, match="raw_dims"):
+        bc.load(p, raw_dims=(64, 64))
+    with pytest.raises(bc.InvalidRequest, match="series"):
+        bc.load(p, series=-1)
+    with pytest.raises(bc.InvalidRequest, match="max_mib"):
+        bc.load(p, max_mib=-1)
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +71,10 @@ def vol():
     (dict(size=(20000, 10)), "width"),
     (dict(size=(8192, 8193)), "height"),
     (dict(size="big"), "size"),
+    (dict(size=("a", "b")), "size"),
+    (dict(size=(-5, 10)), "size"),
+    (dict(pan=5), "pan"),
+    (dict(pan=(0, math.nan)), "pan"),
     (dict(azimuth=math.nan), "azimuth"),
     (dict(elevation=math.inf), "elevation"),
     (dict(zoom=-1), "zoom"),
@@ -126,7 +136,7 @@ def test_refused_arrays(array, match):
     (dict(spacing="wide"), "spacing"),
     (dict(origin=(0, 0)), "origin"),
     (dict(origin=(0, math.inf, 0)), "origin"),
-    (dict(direction=np.zeros((3, 3))), "singular"),
+    (dict(direction=np.zeros((3, 3))), "orthonormal"),
     (dict(direction=np.eye(4)), "direction"),
     (dict(affine=np.eye(3)), "affine"),
     (dict(affine=np.ones((4, 4))), "last row"),
@@ -135,6 +145,8 @@ def test_refused_arrays(array, match):
     (dict(space="RAI"), "space"),
     (dict(axes="yxz"), "axes"),
     (dict(rescale=(0, 1)), "rescale"),
+    (dict(rescale="x"), "rescale"),
+    (dict(direction=np.diag([2.0, 2.0, 2.0])), "orthonormal"),
     (dict(max_mib=0), "limit"),
 ])
 def test_refused_geometry_and_options(kw, match):
@@ -145,5 +157,7 @@ def test_refused_geometry_and_options(kw, match):
 def test_refused_viewer_address(vol):
     with pytest.raises(bc.InvalidRequest, match="host"):
         bc.view(vol, host="localhost:80")
+    with pytest.raises(bc.InvalidRequest, match="port"):
+        bc.view(vol, port=70000)
     with pytest.raises(bc.InvalidArray, match="axes"):
         vol.to_numpy(axes="xy")

@@ -152,14 +152,53 @@ def test_geometry_from_spacing_origin_direction_and_from_an_affine():
 
 def test_a_numpy_volume_is_not_kept_alive_or_copied_beyond_the_bricks():
     import sys
+    import tracemalloc
 
-    a = cube(np.int16, (64, 64, 64))
+    a = cube(np.int16, (64, 64, 96))
     refs = sys.getrefcount(a)
-    vol = bc.Volume(a)
+    # numpy reports its buffers to tracemalloc: a copy of the array would show as a peak of its size.
+    tracemalloc.start()
+    try:
+        vol = bc.Volume(a)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < a.nbytes // 10, peak
     assert sys.getrefcount(a) == refs
-    # The bricked storage is the only copy: 32^3 bricks of 2-byte voxels, padding included.
-    assert vol.info["storage_bytes"] == 2 * 2 * 2 * 32 ** 3 * 2
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        del a
-        bc.render(vol, TF, size=(32, 32))
+    # The same holds for a strided view and for axes="zyx".
+    tracemalloc.start()
+    try:
+        bc.Volume(a[::-1, ::2], axes="zyx")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < a.nbytes // 10, peak
+    assert vol.info["dtype"] == "i16"
+
+
+def test_bool_arrays_are_read_by_their_bytes():
+    raw = np.zeros((8, 8, 8), dtype=np.uint8)
+    raw[2:6, 2:6, 2:6] = 2  # a numpy bool may hold any byte; non-zero is true
+    vol = bc.Volume(raw.view(bool))
+    assert vol.value_range == (0.0, 1.0) and vol.info["dtype"] == "bool"
+    np.testing.assert_array_equal(vol.to_numpy(), (raw != 0).astype(np.uint8))
+
+
+def test_float_ranges_up_to_what_f64_spans_are_stored_and_wider_ones_refused():
+    vol = bc.Volume(np.array([[[-1e307, 0.0, 1e307]]]))
+    lo, hi = vol.value_range
+    assert np.isclose(lo, -1e307) and np.isclose(hi, 1e307)
+    # The span overflows: an error, not a panic or infinite values.
+    with pytest.raises(bc.InvalidArray, match="overflows"):
+        bc.Volume(np.array([[[-1e308, 0.0, 1e308]]]))
+
+
+def test_a_progress_callback_may_use_brickcast_itself(data):
+    calls = []
+
+    def cb(done, total):
+        calls.append(done)
+        bc.render(bc.Volume(cube(np.uint8, (20, 20, 20))), TF, size=(16, 16))
+
+    vol = bc.load(data / "lidc-chest-ct-dicom" / "dicom", progress=cb)
+    assert vol.dims == (512, 512, 275) and calls

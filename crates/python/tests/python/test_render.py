@@ -78,6 +78,9 @@ def test_renderer_keeps_settings_and_frames_override_them(data):
     assert r.request["width"] == 120 and r.request["tf"] == "mr-default"
     for az in (0, 40):
         assert np.array_equal(r.render(azimuth=az), bc.render(vol, "mr-default", size=(120, 100), step=0.8, azimuth=az))
+    # A frame may start from another request.
+    other = dict(r.request, width=30, height=20)
+    assert r.render(request=other).shape == (20, 30, 4)
     # A frame's override does not stick.
     assert r.render(size=(50, 40)).shape == (40, 50, 4)
     assert r.render().shape == (100, 120, 4)
