@@ -255,6 +255,33 @@ fn convert<T: Element + Copy + Sync, U: ArraySample>(
     r.map_err(|e| raise(py, ErrorKind::InvalidArray, errors::chain(&e)))
 }
 
+/// `axes` as "is it array[z, y, x]".
+fn axes_zyx(py: Python<'_>, axes: &str) -> PyResult<bool> {
+    match axes {
+        "xyz" => Ok(false),
+        "zyx" => Ok(true),
+        o => Err(raise(
+            py,
+            ErrorKind::InvalidArray,
+            format!("axes `{o}` are neither \"xyz\" (array[x, y, z]) nor \"zyx\" (array[z, y, x])"),
+        )),
+    }
+}
+
+/// `array` (of element type `T`) borrowed for reading.
+fn readonly<'py, T: Element>(
+    py: Python<'py>,
+    array: &Bound<'py, PyAny>,
+) -> PyResult<numpy::PyReadonlyArray3<'py, T>> {
+    array.cast::<PyArray3<T>>()?.try_readonly().map_err(|e| {
+        raise(
+            py,
+            ErrorKind::InvalidArray,
+            format!("the array cannot be read: {e}"),
+        )
+    })
+}
+
 /// The dtypes a volume may come from, as numpy names them.
 const DTYPES: &str =
     "bool, uint8, int8, uint16, int16, uint32, int32, uint64, int64, float32, float64";
@@ -333,19 +360,7 @@ impl PyVolume {
                 format!("the array is empty (shape {shape:?})"),
             ));
         }
-        let zyx = match axes {
-            "xyz" => false,
-            "zyx" => true,
-            o => {
-                return Err(raise(
-                    py,
-                    ErrorKind::InvalidArray,
-                    format!(
-                    "axes `{o}` are neither \"xyz\" (array[x, y, z]) nor \"zyx\" (array[z, y, x])"
-                ),
-                ))
-            }
-        };
+        let zyx = axes_zyx(py, axes)?;
         let (sp, world_from_voxel) = geometry(py, spacing, origin, direction, affine, space)?;
         let limit = max_mib.saturating_mul(1 << 20);
         let dtype = arr.dtype();
@@ -363,10 +378,7 @@ impl PyVolume {
             ($($t:ty => $name:literal),*) => {{
                 $(
                     if !is_bool && dtype.is_equiv_to(&numpy::dtype::<$t>(py)) {
-                        let a = array.cast::<PyArray3<$t>>()?;
-                        let ro = a.try_readonly().map_err(|e| {
-                            raise(py, ErrorKind::InvalidArray, format!("the array cannot be read: {e}"))
-                        })?;
+                        let ro = readonly::<$t>(py, array)?;
                         let view = ro.as_array();
                         let view = if zyx { view.reversed_axes() } else { view };
                         Some((convert(py, view, |v: $t| v, rescale, sp, world_from_voxel, limit)?, $name))
@@ -376,14 +388,7 @@ impl PyVolume {
             }};
         }
         let bool_volume = if is_bool {
-            let a = array.cast::<PyArray3<u8>>()?;
-            let ro = a.try_readonly().map_err(|e| {
-                raise(
-                    py,
-                    ErrorKind::InvalidArray,
-                    format!("the array cannot be read: {e}"),
-                )
-            })?;
+            let ro = readonly::<u8>(py, array)?;
             let view = ro.as_array();
             let view = if zyx { view.reversed_axes() } else { view };
             Some((
@@ -511,17 +516,7 @@ impl PyVolume {
     /// the narrowest of uint8, int16, uint16, int32 that holds them; others as float32.
     #[pyo3(signature = (axes = "xyz"))]
     fn to_numpy<'py>(&self, py: Python<'py>, axes: &str) -> PyResult<Bound<'py, PyAny>> {
-        let zyx = match axes {
-            "xyz" => false,
-            "zyx" => true,
-            o => {
-                return Err(raise(
-                    py,
-                    ErrorKind::InvalidArray,
-                    format!("axes `{o}` are neither \"xyz\" nor \"zyx\""),
-                ))
-            }
-        };
+        let zyx = axes_zyx(py, axes)?;
         let e = self.volume.encoding();
         let (lo, hi) = self.volume.value_range();
         let integral = e.slope.fract() == 0.0 && e.intercept.fract() == 0.0;

@@ -28,6 +28,19 @@ fn run(cmd: &mut Command) -> Result<(), String> {
     ))
 }
 
+/// `python -m pip install`, quietly.
+fn pip_install(python: &Path) -> Command {
+    let mut c = Command::new(python);
+    c.args([
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--disable-pip-version-check",
+    ]);
+    c
+}
+
 /// The test virtualenv's interpreter, made (or brought up to date with the requirements) now.
 fn venv(root: &Path) -> Result<PathBuf, String> {
     let venv = root.join("target/python-test-venv");
@@ -41,16 +54,7 @@ fn venv(root: &Path) -> Result<PathBuf, String> {
     run(Command::new("python3")
         .args(["-m", "venv", "--clear"])
         .arg(&venv))?;
-    run(Command::new(&python)
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "-r",
-        ])
-        .arg(&reqs))?;
+    run(pip_install(&python).arg("-r").arg(&reqs))?;
     std::fs::write(&stamp, wanted).map_err(|e| format!("{}: {e}", stamp.display()))?;
     Ok(python)
 }
@@ -77,17 +81,8 @@ fn issue15_python_package_passes_its_pytest_suite_on_real_scans() {
     let target = root.join("target/python-build");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     // The package, as a user installs it (`pip install ./crates/python`), built by maturin in release mode.
-    run(Command::new(&python)
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "--no-deps",
-            "--no-build-isolation",
-            "--force-reinstall",
-        ])
+    run(pip_install(&python)
+        .args(["--no-deps", "--no-build-isolation", "--force-reinstall"])
         .arg(root.join("crates/python"))
         .env("PATH", &path)
         .env("CARGO_TARGET_DIR", &target))
