@@ -97,34 +97,23 @@ fn encode_png<'py>(
 ) -> PyResult<Bound<'py, PyBytes>> {
     let shape = image.shape();
     let (h, w, c) = (shape[0], shape[1], shape[2]);
-    let color = match c {
-        4 => png::ColorType::Rgba,
-        3 => png::ColorType::Rgb,
-        _ => {
-            return Err(raise(
-                py,
-                ErrorKind::InvalidArray,
-                format!("a PNG needs an (H, W, 3) or (H, W, 4) image; this one is {shape:?}"),
-            ))
-        }
-    };
-    let (Ok(w32), Ok(h32)) = (u32::try_from(w), u32::try_from(h)) else {
+    if !matches!(c, 3 | 4) {
+        return Err(raise(
+            py,
+            ErrorKind::InvalidArray,
+            format!("a PNG needs an (H, W, 3) or (H, W, 4) image; this one is {shape:?}"),
+        ));
+    }
+    if u32::try_from(w).is_err() || u32::try_from(h).is_err() {
         return Err(raise(
             py,
             ErrorKind::InvalidArray,
             format!("image {shape:?} is too large for a PNG"),
         ));
-    };
+    }
     // Contiguous row-major bytes, whatever the array's strides.
     let bytes: Vec<u8> = image.as_array().iter().copied().collect();
-    let mut out = Vec::new();
-    let r = py.detach(|| {
-        let mut enc = png::Encoder::new(&mut out, w32, h32);
-        enc.set_color(color);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.write_header()?.write_image_data(&bytes)
-    });
-    r.map_err(|e| raise(py, ErrorKind::Error, format!("encoding a PNG: {e}")))?;
+    let out = py.detach(|| brickcast_viewer::image::png_channels(&bytes, w, h, c));
     Ok(PyBytes::new(py, &out))
 }
 

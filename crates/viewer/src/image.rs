@@ -68,14 +68,27 @@ pub fn jpeg(rgb: &[u8], width: usize, height: usize) -> Vec<u8> {
 
 /// Encodes RGB as PNG (fast compression: the page shows it at once, losslessly).
 pub fn png(rgb: &[u8], width: usize, height: usize) -> Vec<u8> {
-    let mut out = Vec::with_capacity(rgb.len() / 4);
+    png_channels(rgb, width, height, 3)
+}
+
+/// Encodes 8-bit RGB (`channels` 3) or RGBA (`channels` 4) pixels, row-major, as PNG with fast compression.
+///
+/// # Panics
+/// When `channels` is neither 3 nor 4, or `pixels` is not `width × height × channels` bytes.
+pub fn png_channels(pixels: &[u8], width: usize, height: usize, channels: usize) -> Vec<u8> {
+    let color = match channels {
+        3 => png::ColorType::Rgb,
+        4 => png::ColorType::Rgba,
+        c => panic!("a PNG of {c} channels"),
+    };
+    let mut out = Vec::with_capacity(pixels.len() / 4);
     {
         let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
-        enc.set_color(png::ColorType::Rgb);
+        enc.set_color(color);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
         let mut w = enc.write_header().expect("PNG header to memory");
-        w.write_image_data(rgb).expect("PNG data to memory");
+        w.write_image_data(pixels).expect("PNG data to memory");
     }
     out
 }
