@@ -387,8 +387,10 @@ def main():
     job = {"volume": vol, "spec": spec, "width": W, "height": H, "zoom": zoom, "step": args.step,
            "min_spacing": min(info["spacing"]), "centre": world_centre(info), "azimuths": azimuths,
            "units_mm": units, "out": out}
+    # No jitter: VTK's mapper starts every ray at its entry, and so does the fine-step reference (issue #14
+    # measures jitter's effect on its own).
     common = ["--size", f"{W}x{H}", "--tf", args.tf, "--zoom", f"{zoom:.9g}", "--elevation", "0",
-              "--azimuths", ",".join(f"{a:g}" for a in azimuths), "--json"]
+              "--azimuths", ",".join(f"{a:g}" for a in azimuths), "--no-jitter", "--json"]
 
     extra = [float(x) for x in args.extra_steps.split(",") if x.strip()]
     # Variants: brickcast at the locked step (the main comparison), brickcast at larger steps, VTK.

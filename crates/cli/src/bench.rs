@@ -7,7 +7,8 @@ use crate::input::InputArgs;
 use crate::ViewArgs;
 use anyhow::Result;
 use brickcast_render::{
-    Camera, Counters, GradientCache, Isa, RenderRequest, Renderer, Skip, TransferFunction, Zoom,
+    BlendMode, Camera, Counters, GradientCache, Isa, RenderRequest, Renderer, Skip,
+    TransferFunction, Zoom,
 };
 use serde::Serialize;
 use std::time::Instant;
@@ -83,6 +84,8 @@ struct IsaOut {
 struct Out {
     input: String,
     tf: String,
+    /// How samples make a pixel (the gradient-cache table is empty for the projections: no gradients).
+    mode: BlendMode,
     size: [u32; 2],
     step: f32,
     /// Frames per measurement, each at its own azimuth.
@@ -168,7 +171,9 @@ fn summarize(mut times: Vec<f64>, samples: u64) -> SkipResult {
 
 pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let base = a.view.request()?;
-    let tf = base.tf.resolve()?;
+    let tf_name = base.tf.resolve()?.name;
+    // What the frames classify with (an intensity projection with a window classifies by the window).
+    let (tf, mode) = base.classification_tf()?;
     if a.frames == Some(0) {
         crate::usage!("--frames 0: at least one frame is needed");
     }
@@ -204,9 +209,8 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let t = Instant::now();
     let r = Renderer::new(&vol);
     let preprocess_s = t.elapsed().as_secs_f64();
-    let mode = base.classification;
     // Classification time after a TF change: median over a few changes between two TFs.
-    let other = TransferFunction::preset(if tf.name == "ct-soft-tissue" {
+    let other = TransferFunction::preset(if tf_name == "ct-soft-tissue" {
         "ct-bone"
     } else {
         "ct-soft-tissue"
@@ -361,6 +365,12 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     };
     let cache_frames = if a.quick { 1 } else { 3 };
     let mut rows = Vec::new();
+    // The projections shade nothing: no gradients to cache.
+    let steps = if base.mode.is_projection() {
+        &[][..]
+    } else {
+        steps
+    };
     for &step in steps {
         for &zoom in zooms {
             let mut t3 = [Vec::new(), Vec::new(), Vec::new()];
@@ -404,7 +414,8 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     let bytes = r.accel_bytes();
     let out = Out {
         input: a.input.input.clone(),
-        tf: tf.name.clone(),
+        tf: tf_name.clone(),
+        mode: base.mode,
         size: [w, h],
         step: base.step,
         frames,

@@ -19,8 +19,8 @@ mod input;
 use anyhow::{Context, Result};
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, GradientFilter, Isa, RenderRequest, Renderer, Skip, TfSpec,
-    TransferFunction, Variants, Zoom,
+    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, GradientFilter, Isa,
+    RenderRequest, Renderer, Skip, TfSpec, TransferFunction, Variants, Window, Zoom,
 };
 use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand};
@@ -121,6 +121,30 @@ pub(crate) struct ViewArgs {
     /// Classification order.
     #[arg(long, default_value = "post", value_parser = variant::<ClassifyMode>())]
     pub classification: ClassifyMode,
+    /// How samples make a pixel: compositing, or maximum / minimum / average intensity projection (MIP,
+    /// MinIP, AIP) of the data values.
+    #[arg(long, default_value = "composite", value_parser = variant::<BlendMode>())]
+    pub mode: BlendMode,
+    /// Grey window of the projections, LEVEL,WIDTH in data units (e.g. 300,1200 for CT angiography);
+    /// without it a projection shows the transfer function's colour and opacity at each ray's value.
+    #[arg(long, value_parser = parse_window, allow_hyphen_values = true, value_name = "LEVEL,WIDTH")]
+    pub window: Option<Window>,
+    /// Crop box X0:X1,Y0:Y1,Z0:Z1 in patient coordinates (LPS, mm), or in voxel indices with the prefix
+    /// `vox:` (e.g. `vox:0:511,0:380,0:274` removes the rows behind y = 380): only what lies inside is
+    /// rendered.
+    #[arg(long, value_parser = parse_crop, allow_hyphen_values = true, value_name = "X0:X1,Y0:Y1,Z0:Z1")]
+    pub crop: Option<Crop>,
+    /// Clip plane NX,NY,NZ,D in patient coordinates (LPS, mm): keeps the points p with N·p ≥ D (the normal
+    /// points into the kept half). Up to six.
+    #[arg(long, value_parser = parse_clip, allow_hyphen_values = true, value_name = "NX,NY,NZ,D")]
+    pub clip: Vec<ClipPlane>,
+    /// Seed of the per-pixel jitter of each ray's first sample (a fraction of a step; removes the
+    /// wood-grain rings of a fixed sampling lattice, reproducibly: the same seed gives the same image).
+    #[arg(long, default_value_t = brickcast_render::request::DEFAULT_JITTER_SEED, value_name = "SEED")]
+    pub jitter: u64,
+    /// No jitter: every ray's first sample at its entry into the volume.
+    #[arg(long)]
+    pub no_jitter: bool,
     /// Instruction set of the render core (a set the CPU lacks is an error).
     #[arg(long, default_value = "auto", value_parser = variant::<Isa>())]
     pub isa: Isa,
@@ -171,6 +195,64 @@ struct RenderArgs {
     json: bool,
 }
 
+fn parse_number(v: &str, what: &str) -> Result<f64, String> {
+    v.trim()
+        .parse::<f64>()
+        .map_err(|_| format!("`{v}` is not a number ({what})"))
+}
+
+fn parse_crop(s: &str) -> Result<Crop, String> {
+    let (space, body) = match s.strip_prefix("vox:") {
+        Some(b) => (CropSpace::Voxel, b),
+        None => (CropSpace::Patient, s),
+    };
+    let axes: Vec<&str> = body.split(',').collect();
+    if axes.len() != 3 {
+        return Err(format!("`{s}` is not X0:X1,Y0:Y1,Z0:Z1 (three ranges)"));
+    }
+    let unit = if space == CropSpace::Voxel {
+        "voxels"
+    } else {
+        "mm"
+    };
+    let (mut min, mut max) = ([0.0; 3], [0.0; 3]);
+    for (i, a) in axes.iter().enumerate() {
+        let (lo, hi) = a
+            .split_once(':')
+            .ok_or_else(|| format!("`{a}` is not LOW:HIGH"))?;
+        min[i] = parse_number(lo, unit)?;
+        max[i] = parse_number(hi, unit)?;
+    }
+    Ok(Crop { space, min, max })
+}
+
+fn parse_clip(s: &str) -> Result<ClipPlane, String> {
+    let v: Vec<&str> = s.split(',').collect();
+    if v.len() != 4 {
+        return Err(format!("`{s}` is not NX,NY,NZ,D"));
+    }
+    let n = |i: usize| parse_number(v[i], "patient coordinates");
+    Ok(ClipPlane {
+        normal: [n(0)?, n(1)?, n(2)?],
+        d: parse_number(v[3], "mm")?,
+    })
+}
+
+fn parse_window(s: &str) -> Result<Window, String> {
+    let (l, w) = s
+        .split_once(',')
+        .ok_or_else(|| format!("`{s}` is not LEVEL,WIDTH"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("`{v}` is not a number (data units)"))
+    };
+    Ok(Window {
+        level: p(l)?,
+        width: p(w)?,
+    })
+}
+
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once('x')
@@ -215,6 +297,11 @@ impl ViewArgs {
             gradient: self.gradient,
             shading: !self.no_shading,
             classification: self.classification,
+            mode: self.mode,
+            window: self.window,
+            jitter: (!self.no_jitter).then_some(self.jitter),
+            crop: self.crop,
+            clip: self.clip.clone(),
             isa: self.isa,
             threads: self.threads,
             ..Default::default()
@@ -246,11 +333,11 @@ fn render(a: RenderArgs) -> Result<()> {
     let (vol, _) = a.input.load()?;
     let load_s = t_setup.elapsed().as_secs_f64();
     let r = Renderer::new(&vol);
-    let tf = req.tf.resolve()?;
+    let (tf, classification) = req.classification_tf()?;
     if let Some(w) = brickcast_render::tf::transparency_warning(&tf, &vol) {
         eprintln!("brickcast: warning: {w}");
     }
-    r.prepare(&tf, req.classification, req.step)?;
+    r.prepare(&tf, classification, req.step)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
     if !a.azimuths.is_empty() || a.json {
         let azimuths = if a.azimuths.is_empty() {
@@ -422,6 +509,12 @@ fn main() -> ExitCode {
                 gradient: GradientFilter::Neumann,
                 no_shading: false,
                 classification: ClassifyMode::Post,
+                mode: BlendMode::Composite,
+                window: None,
+                jitter: 0,
+                no_jitter: false,
+                crop: None,
+                clip: Vec::new(),
                 isa: Isa::Auto,
                 threads: None,
             };

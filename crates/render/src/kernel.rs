@@ -3,6 +3,7 @@
 //! same functions in the same order for every sample they do not skip, which is what makes their images equal.
 
 use crate::gradient::{gradient_at_dims, GradientFilter};
+use crate::project::Projector;
 use crate::simd::F4;
 use crate::tf::Lut;
 use brickcast_accel::ClassifyMode;
@@ -58,6 +59,12 @@ pub(crate) struct Kernel<'a> {
     pub step: f32,
     /// Early ray termination threshold on accumulated opacity.
     pub ert: f32,
+    /// The intensity projection, when the frame is one (then classification is post, shading off).
+    pub proj: Option<&'a Projector>,
+    /// Per-brick value ranges, for the projections' skipping of bricks that cannot change a ray's value.
+    pub stats: Option<&'a brickcast_accel::BrickStats>,
+    /// Crop box and clip planes: rays are shortened to the part inside them.
+    pub clip: Option<&'a crate::clip::Clipper>,
 }
 
 /// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
@@ -150,6 +157,12 @@ impl Kernel<'_> {
             t_in = t_in.max(a.min(b));
             t_out = t_out.min(a.max(b));
         }
+        if let Some(c) = self.clip {
+            // The ray enters at the clipped surface: its lattice starts there.
+            if !c.clip(o, dir, &mut t_in, &mut t_out) {
+                return None;
+            }
+        }
         if t_in.is_nan() || t_out.is_nan() || t_in > t_out {
             return None;
         }
@@ -219,6 +232,16 @@ impl Kernel<'_> {
         })
     }
 
+    /// True when no sample of brick `b` can change a projection that is `st` so far: every value in the brick
+    /// (its margin included) is at most a running maximum, or at least a running minimum.
+    #[inline(always)]
+    pub fn settled(&self, b: usize, st: &crate::project::ProjState) -> bool {
+        match (self.proj, self.stats) {
+            (Some(p), Some(stats)) => p.settled(st, stats.brick_range(b)),
+            _ => false,
+        }
+    }
+
     /// Stored values at the cell's eight corners; corner `i` is offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
     #[inline(always)]
     pub fn corners(&self, c: [i32; 3]) -> [u16; 8] {
@@ -229,6 +252,22 @@ impl Kernel<'_> {
     #[inline(always)]
     pub fn classify(&self, v: &[u16; 8], f: [f32; 3]) -> Option<(f32, [f32; 3])> {
         self.classify_in_range(v, &v.map(|c| c as f32), corner_range(v), f)
+    }
+
+    /// The interpolated value of a sample (clamped to its cell's corner range, as post-classification sees
+    /// it), or `None` when its opacity is zero: what an intensity projection counts.
+    #[inline(always)]
+    pub fn classify_value(&self, v: &[u16; 8], f: [f32; 3]) -> Option<f32> {
+        let (mn, mx) = corner_range(v);
+        let lut = self.lut;
+        let s = trilerp(&v.map(|c| c as f32), f)
+            .max(mn as f32)
+            .min(mx as f32);
+        let x = s - lut.lo as f32;
+        let i = x as i32 as usize;
+        let fr = x - i as f32;
+        let (a0, a1) = (lut.alpha[i], lut.alpha[i + 1]);
+        (a0 + (a1 - a0) * fr > 0.0).then_some(s)
     }
 
     /// [`Kernel::classify`] with the corners as floats (`vf`) and their range `(min, max)` already known.
@@ -502,6 +541,9 @@ mod tests {
                 shade: None,
                 step,
                 ert: 0.99,
+                proj: None,
+                stats: None,
+                clip: None,
             };
             // Origins 50 voxels back from points in and around the box (integer points graze faces).
             let target = if case % 3 == 0 {

@@ -27,10 +27,12 @@
 
 pub mod camera;
 mod cast;
+mod clip;
 pub mod gradient;
 mod kernel;
 mod plan;
 mod prepare;
+mod project;
 mod reference;
 pub mod request;
 mod simd;
@@ -42,7 +44,10 @@ pub use camera::{Camera, CameraModel, Projection, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{Kernel, ShadeParams};
 pub use prepare::{ClassifyReport, PrepareReport};
-pub use request::{BlendMode, GradientCache, RenderRequest, RequestError, Skip, TfSpec, Variants};
+pub use request::{
+    BlendMode, ClipPlane, Crop, CropSpace, GradientCache, RenderRequest, RequestError, Skip,
+    TfSpec, Variants, Window,
+};
 pub use simd::Isa;
 use simd::F4;
 use std::collections::HashMap;
@@ -362,12 +367,20 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         let tf = req.tf.resolve().map_err(RequestError::from)?;
         let (w, h) = (req.width as usize, req.height as usize);
         let camera = req.camera.model(&self.volume, w, h)?;
+        // An intensity projection reduces interpolated values (post-classification) and shades nothing; a
+        // window stands in for the transfer function's opacity (what counts) and colours.
+        let projector = req
+            .mode
+            .is_projection()
+            .then(|| project::Projector::new(req.mode, req.window, &tf, &self.volume));
+        let (tf, classification) = req.classification_tf().map_err(RequestError::from)?;
+        let shading = req.shading && projector.is_none();
         let (classified, class_report) =
             self.prepared
-                .classified(&self.stats, &self.volume, &tf, req.classification);
+                .classified(&self.stats, &self.volume, &tf, classification);
         let (lut, table_s) = self.prepared.table(&self.volume, &tf, req.step);
         let dims = self.volume.dims().map(|d| d as i32);
-        let shade = req.shading.then(|| {
+        let shade = shading.then(|| {
             let nfg = self
                 .volume
                 .world_from_voxel()
@@ -384,16 +397,20 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 spec: ShadeParams::spec_table(tf.shading.specular, tf.shading.shininess),
             }
         });
+        let clipper = clip::Clipper::new(req.crop.as_ref(), &req.clip, &self.volume);
         let bricks = BrickAccess::new(self.volume.bricks());
         let kernel = Kernel {
             bricks: &bricks,
             dims,
             lut: &lut,
-            mode: req.classification,
+            mode: classification,
             filter: req.gradient,
             shade,
             step: req.step,
             ert: req.ert,
+            proj: projector.as_ref(),
+            stats: Some(&self.stats),
+            clip: clipper.as_ref(),
         };
         let mut counters = Counters::default();
         // Vector gathers need every brick's neighbourhood within i32 offsets (slices up to about 8192 × 8192
@@ -413,7 +430,13 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         } else {
             let counts = self.volume.bricks().brick_counts();
             let plan = self.on_threads(req.threads, || {
-                plan::plan(camera.as_ref(), &classified.class, counts, req.skip)
+                plan::plan(
+                    camera.as_ref(),
+                    &classified.class,
+                    counts,
+                    req.skip,
+                    clipper.as_ref(),
+                )
             })?;
             let frame = cast::FramePlan {
                 bricks: plan.bricks,

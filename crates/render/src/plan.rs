@@ -3,6 +3,7 @@
 //! per pixel. The ray loop ([`crate::cast`]) only follows the plan.
 
 use crate::camera::CameraModel;
+use crate::clip::Clipper;
 use crate::request::Skip;
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::Classification;
@@ -11,7 +12,7 @@ use brickcast_accel::Classification;
 ///
 /// # Invariants
 /// `bricks` is a front-to-back visibility order of every brick that may hold visible data (every brick when
-/// nothing is skipped), each with a rectangle holding every pixel whose ray may cross it; `zbuf`, when present,
+/// nothing is skipped) and is not culled by the crop box and clip planes, each with a rectangle holding every pixel whose ray may cross it; `zbuf`, when present,
 /// holds per pixel a depth no later than the ray's first possibly-visible sample.
 pub(crate) struct Plan {
     pub bricks: Vec<(u32, Rect)>,
@@ -19,18 +20,27 @@ pub(crate) struct Plan {
 }
 
 /// Plans a frame of `camera` over bricks classified by `class` (a volume of `counts` bricks), on the current
-/// thread pool.
+/// thread pool. Bricks that `clip` removes are culled whatever the skipping (no ray samples them).
 pub(crate) fn plan(
     camera: &dyn CameraModel,
     class: &Classification,
     counts: [usize; 3],
     skip: Skip,
+    clip: Option<&Clipper>,
 ) -> Plan {
     let skip_bricks = skip != Skip::None;
+    let coords = |b: usize| {
+        [
+            b % counts[0],
+            (b / counts[0]) % counts[1],
+            b / (counts[0] * counts[1]),
+        ]
+    };
     let bricks: Vec<(u32, Rect)> = camera
         .brick_order(counts)
         .into_iter()
         .filter(|&b| !skip_bricks || class.brick_visible(b as usize))
+        .filter(|&b| clip.is_none_or(|c| !c.culls(coords(b as usize))))
         .filter_map(|b| {
             let r = camera.brick_pixels(b as usize, counts);
             (!r.is_empty()).then_some((b, r))

@@ -3,6 +3,7 @@
 
 use crate::camera::CameraModel;
 use crate::kernel::{jitter, Kernel};
+use crate::project::ProjState;
 use crate::Counters;
 
 pub(crate) fn render(
@@ -23,6 +24,24 @@ pub(crate) fn render(
                 continue;
             };
             counters.rays_traced += 1;
+            if let Some(p) = k.proj {
+                // An intensity projection: the counted samples' values reduced, then made a pixel.
+                let mut st = ProjState::EMPTY;
+                for s in 0..r.k_end {
+                    let (c, f) = k.locate(&r, s);
+                    let v = k.corners(c);
+                    counters.samples_taken += 1;
+                    let Some(val) = k.classify_value(&v, f) else {
+                        continue;
+                    };
+                    counters.samples_visible += 1;
+                    if p.add(&mut st, val) {
+                        break;
+                    }
+                }
+                out[py * width + px] = p.pixel(&st);
+                continue;
+            }
             let mut acc = [0.0f32; 3];
             let mut t = 1.0f32;
             for s in 0..r.k_end {

@@ -12,8 +12,8 @@
 //!  "camera": {"projection": "orthographic", "azimuth": 30, "elevation": 10, "roll": 0, "zoom": "fit",
 //!             "pan": [0, 0]},
 //!  "tf": "ct-soft-tissue", "step": 0.5, "gradient": "neumann", "shading": true, "classification": "post",
-//!  "mode": "composite", "skip": "all", "gradient_cache": "brick", "isa": "auto", "threads": null,
-//!  "ert": 0.99, "jitter": null, "reference": false, "tile": 64}
+//!  "mode": "composite", "window": null, "crop": null, "clip": [], "skip": "all", "gradient_cache": "brick", "isa": "auto", "threads": null,
+//!  "ert": 0.99, "jitter": 0, "reference": false, "tile": 64}
 //! ```
 //! `tf` is a preset name or a transfer function object in the format of [`crate::tf`]; `zoom` is `"fit"` or
 //! pixels per voxel.
@@ -41,6 +41,9 @@ pub const MAX_PAN: f64 = 1e7;
 pub const MAX_THREADS: usize = 1024;
 /// Tile edges accepted, pixels (a tile's rays are numbered in 14 bits of the render core's sample keys).
 pub const TILE_RANGE: std::ops::RangeInclusive<u32> = 4..=128;
+
+/// The jitter seed of a default request (any seed removes the rings; this one is what frames use unless told).
+pub const DEFAULT_JITTER_SEED: u64 = 0;
 
 /// Which transparent regions are skipped (the paper's Figure 10 columns).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -70,14 +73,98 @@ pub enum GradientCache {
     Brick,
 }
 
-/// How samples along a ray make a pixel. Compositing is the paper's (and the only one today); maximum,
-/// minimum and average intensity projection and isosurfaces are to join it here.
+/// How samples along a ray make a pixel (PyVista's and VTK's names).
+///
+/// The three projections reduce the interpolated data values of a ray's samples to one value, shown through
+/// the request's [`Window`] as grey, or without a window through the transfer function's colour and opacity
+/// at that value. Which samples count is decided as for compositing, by the transfer function's opacity: a
+/// sample of zero opacity is skipped (so the paper's skipping applies unchanged). With a window, the opacity
+/// is the window's own ramp (`maximum`: values above its lower end count; `minimum`: values below its upper
+/// end; `average`: every sample), so that the skipped samples never change the grey.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BlendMode {
     /// Front-to-back compositing of classified, shaded samples.
     #[default]
     Composite,
+    /// Maximum intensity projection (MIP): the largest value along the ray.
+    Maximum,
+    /// Minimum intensity projection (MinIP): the smallest value along the ray.
+    Minimum,
+    /// Average intensity projection: the mean of the values along the ray.
+    Average,
+}
+
+impl BlendMode {
+    /// True for the intensity projections (a value per ray, no compositing, no shading).
+    pub fn is_projection(self) -> bool {
+        !matches!(self, BlendMode::Composite)
+    }
+}
+
+/// A grey-level window in data units (Hounsfield units for CT): values at `level − width/2` and below are
+/// black, at `level + width/2` and above white, linear in between.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Window {
+    /// Centre, data units.
+    pub level: f64,
+    /// Width, data units (positive).
+    pub width: f64,
+}
+
+impl Window {
+    /// Lowest value shown above black, data units.
+    pub fn low(&self) -> f64 {
+        self.level - 0.5 * self.width
+    }
+    /// Grey of data value `v`, in `[0, 1]`.
+    pub fn grey(&self, v: f64) -> f64 {
+        ((v - self.low()) / self.width).clamp(0.0, 1.0)
+    }
+}
+
+/// Largest magnitude of a window's level or width, data units.
+pub const MAX_WINDOW: f64 = 1e12;
+
+/// Clip planes a request may hold (a box's six faces, or six planes of any orientation).
+pub const MAX_CLIP_PLANES: usize = 6;
+/// Largest magnitude of a crop bound or clip plane offset, mm or voxels.
+pub const MAX_CLIP_COORD: f64 = 1e9;
+
+/// In which coordinates a crop box is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CropSpace {
+    /// Patient coordinates (DICOM LPS), mm: a box aligned with the patient's axes.
+    #[default]
+    Patient,
+    /// Voxel indices (`0 ..= n − 1` spans the volume on each axis): a box aligned with the voxel grid.
+    Voxel,
+}
+
+/// A crop box: only what lies inside it (bounds included) is rendered; rays enter at its surface.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Crop {
+    /// Coordinates of `min` and `max`.
+    #[serde(default)]
+    pub space: CropSpace,
+    /// Lower corner (x, y, z), mm or voxels.
+    pub min: [f64; 3],
+    /// Upper corner (x, y, z), mm or voxels.
+    pub max: [f64; 3],
+}
+
+/// A clip plane in patient coordinates (LPS, mm): it keeps the points `p` with `normal · p ≥ d` (the normal
+/// points into the kept half) and removes the rest.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipPlane {
+    /// Direction into the kept half-space (any length but zero).
+    pub normal: [f64; 3],
+    /// Offset, mm (along the unit normal times the normal's length).
+    pub d: f64,
 }
 
 /// A transfer function: a preset's name, or the function itself.
@@ -138,6 +225,13 @@ pub struct RenderRequest {
     pub classification: ClassifyMode,
     /// How samples make a pixel.
     pub mode: BlendMode,
+    /// Grey-level window of the intensity projections (`None`: the transfer function's colours); composite
+    /// frames ignore it.
+    pub window: Option<Window>,
+    /// Crop box (`None`: the whole volume).
+    pub crop: Option<Crop>,
+    /// Clip planes (at most [`MAX_CLIP_PLANES`]); everything on their far side is removed.
+    pub clip: Vec<ClipPlane>,
     /// Skipping of transparent regions.
     pub skip: Skip,
     /// Gradient caching.
@@ -148,7 +242,10 @@ pub struct RenderRequest {
     pub threads: Option<usize>,
     /// Early ray termination: a ray stops once its opacity reaches this.
     pub ert: f32,
-    /// Seed of a per-pixel jitter of the first sample (`None`: no jitter).
+    /// Seed of a per-pixel jitter of the first sample along each ray, a fraction of a step that depends on
+    /// the pixel and the seed alone (so a frame is reproducible, and the reference applies the same offsets):
+    /// it turns the wood-grain rings of a fixed sampling lattice into fine noise. `None`: no jitter, every
+    /// ray's first sample at its entry into the volume. On ([`DEFAULT_JITTER_SEED`]) by default.
     pub jitter: Option<u64>,
     /// Use the reference renderer (one thread, nothing skipped or cached): the image every acceleration must
     /// reproduce.
@@ -169,12 +266,15 @@ impl Default for RenderRequest {
             shading: true,
             classification: ClassifyMode::Post,
             mode: BlendMode::Composite,
+            window: None,
+            crop: None,
+            clip: Vec::new(),
             skip: Skip::All,
             gradient_cache: GradientCache::Brick,
             isa: Isa::Auto,
             threads: None,
             ert: 0.99,
-            jitter: None,
+            jitter: Some(DEFAULT_JITTER_SEED),
             reference: false,
             tile: 64,
         }
@@ -264,6 +364,60 @@ impl RenderRequest {
                 format!("{} ..= {} voxels", STEP_RANGE.start(), STEP_RANGE.end()),
             ));
         }
+        if let Some(w) = self.window {
+            if !(w.level.is_finite() && w.level.abs() <= MAX_WINDOW) {
+                return Err(out_of_range(
+                    "window.level",
+                    w.level,
+                    format!("finite, at most {MAX_WINDOW:e} in magnitude (data units)"),
+                ));
+            }
+            if !(w.width > 0.0 && w.width <= MAX_WINDOW) {
+                return Err(out_of_range(
+                    "window.width",
+                    w.width,
+                    format!("> 0 and at most {MAX_WINDOW:e} (data units)"),
+                ));
+            }
+        }
+        if let Some(c) = self.crop {
+            for i in 0..3 {
+                let ok = |v: f64| v.is_finite() && v.abs() <= MAX_CLIP_COORD;
+                if !(ok(c.min[i]) && ok(c.max[i]) && c.min[i] < c.max[i]) {
+                    return Err(out_of_range(
+                        "crop",
+                        format!("{:?}..{:?}", c.min, c.max),
+                        format!(
+                            "finite bounds of at most {MAX_CLIP_COORD:e}, min < max on every axis"
+                        ),
+                    ));
+                }
+            }
+        }
+        if self.clip.len() > MAX_CLIP_PLANES {
+            return Err(out_of_range(
+                "clip",
+                format!("{} planes", self.clip.len()),
+                format!("at most {MAX_CLIP_PLANES} planes"),
+            ));
+        }
+        for p in &self.clip {
+            let n2: f64 = p.normal.iter().map(|v| v * v).sum();
+            if !(p.normal.iter().all(|v| v.is_finite()) && n2 > 0.0 && n2.is_finite()) {
+                return Err(out_of_range(
+                    "clip.normal",
+                    format!("{:?}", p.normal),
+                    "a finite vector other than zero",
+                ));
+            }
+            if !(p.d.is_finite() && p.d.abs() <= MAX_CLIP_COORD) {
+                return Err(out_of_range(
+                    "clip.d",
+                    p.d,
+                    format!("finite, at most {MAX_CLIP_COORD:e} mm"),
+                ));
+            }
+        }
         if !(self.ert > 0.0 && self.ert <= 1.0) {
             return Err(out_of_range("ert", self.ert, "(0, 1]"));
         }
@@ -286,6 +440,21 @@ impl RenderRequest {
             });
         }
         Ok(())
+    }
+
+    /// The transfer function and classification order that frames of this request classify with (what
+    /// [`crate::Renderer::prepare`] should be given to warm their caches): the request's own; for an
+    /// intensity projection post-classification, and with a window the window's ramp as the opacity.
+    pub fn classification_tf(&self) -> Result<(TransferFunction, ClassifyMode), TfError> {
+        let tf = self.tf.resolve()?;
+        Ok(if self.mode.is_projection() {
+            (
+                crate::project::projection_tf(self.mode, self.window, &tf),
+                ClassifyMode::Post,
+            )
+        } else {
+            (tf, self.classification)
+        })
     }
 
     /// The request with another camera.
@@ -332,8 +501,17 @@ impl Variants for GradientCache {
     const NAMES: &'static [&'static str] = &["none", "cell", "brick"];
 }
 impl Variants for BlendMode {
-    const VARIANTS: &'static [Self] = &[BlendMode::Composite];
-    const NAMES: &'static [&'static str] = &["composite"];
+    const VARIANTS: &'static [Self] = &[
+        BlendMode::Composite,
+        BlendMode::Maximum,
+        BlendMode::Minimum,
+        BlendMode::Average,
+    ];
+    const NAMES: &'static [&'static str] = &["composite", "maximum", "minimum", "average"];
+}
+impl Variants for CropSpace {
+    const VARIANTS: &'static [Self] = &[CropSpace::Patient, CropSpace::Voxel];
+    const NAMES: &'static [&'static str] = &["patient", "voxel"];
 }
 impl Variants for Isa {
     const VARIANTS: &'static [Self] = &[Isa::Auto, Isa::Scalar, Isa::Avx2, Isa::Avx512];
@@ -484,6 +662,70 @@ mod tests {
                     ..Camera::default()
                 }),
             ),
+            (
+                "crop",
+                RenderRequest {
+                    crop: Some(Crop {
+                        space: CropSpace::Voxel,
+                        min: [0.0, 10.0, 0.0],
+                        max: [5.0, 10.0, 5.0],
+                    }),
+                    ..ok.clone()
+                },
+            ),
+            (
+                "clip",
+                RenderRequest {
+                    clip: vec![
+                        ClipPlane {
+                            normal: [1.0, 0.0, 0.0],
+                            d: 0.0
+                        };
+                        7
+                    ],
+                    ..ok.clone()
+                },
+            ),
+            (
+                "clip.normal",
+                RenderRequest {
+                    clip: vec![ClipPlane {
+                        normal: [0.0; 3],
+                        d: 0.0,
+                    }],
+                    ..ok.clone()
+                },
+            ),
+            (
+                "clip.d",
+                RenderRequest {
+                    clip: vec![ClipPlane {
+                        normal: [0.0, 1.0, 0.0],
+                        d: f64::INFINITY,
+                    }],
+                    ..ok.clone()
+                },
+            ),
+            (
+                "window.width",
+                RenderRequest {
+                    window: Some(Window {
+                        level: 40.0,
+                        width: 0.0,
+                    }),
+                    ..ok.clone()
+                },
+            ),
+            (
+                "window.level",
+                RenderRequest {
+                    window: Some(Window {
+                        level: f64::NAN,
+                        width: 400.0,
+                    }),
+                    ..ok.clone()
+                },
+            ),
         ];
         for (field, r) in cases {
             match r.validate() {
@@ -517,6 +759,7 @@ mod tests {
         names_match_serde::<Skip>();
         names_match_serde::<GradientCache>();
         names_match_serde::<BlendMode>();
+        names_match_serde::<CropSpace>();
         names_match_serde::<Isa>();
         names_match_serde::<GradientFilter>();
         names_match_serde::<ClassifyMode>();

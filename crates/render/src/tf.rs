@@ -296,18 +296,20 @@ impl TransferFunction {
 /// How a transfer function's x axis maps stored values of `volume`: `x(stored)`.
 fn x_of(tf: &TransferFunction, volume: &Volume) -> impl Fn(u16) -> f64 {
     let enc = volume.encoding();
-    let (vmin, vmax) = volume.value_range();
+    let range = volume.value_range();
     let units = tf.units;
-    move |s: u16| {
-        let v = enc.to_value(s as f64);
-        match units {
-            Units::Data => v,
-            Units::Fraction => {
-                if vmax > vmin {
-                    (v - vmin) / (vmax - vmin)
-                } else {
-                    0.0
-                }
+    move |s: u16| x_of_value(units, range, enc.to_value(s as f64))
+}
+
+/// A transfer function's x for data value `v` of a volume whose data range is `(vmin, vmax)`.
+pub(crate) fn x_of_value(units: Units, (vmin, vmax): (f64, f64), v: f64) -> f64 {
+    match units {
+        Units::Data => v,
+        Units::Fraction => {
+            if vmax > vmin {
+                (v - vmin) / (vmax - vmin)
+            } else {
+                0.0
             }
         }
     }

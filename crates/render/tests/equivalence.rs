@@ -4,31 +4,16 @@
 //! instruction-set axis: every path the CPU has (scalar, AVX2, AVX-512) × every mode; a path it lacks is
 //! skipped with its reason printed.
 
+mod common;
+
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, GradientFilter, Isa, RenderRequest, Renderer, Skip, Zoom,
+    Camera, GradientCache, GradientFilter, RenderRequest, Renderer, Skip, Zoom,
 };
 use brickcast_volume::Volume;
+use common::isas;
 
 const SIZE: u32 = 96;
-
-/// The instruction sets this CPU has; the others are reported as skipped.
-fn isas() -> Vec<Isa> {
-    Isa::CONCRETE
-        .into_iter()
-        .filter(|isa| {
-            let ok = isa.available();
-            if !ok {
-                brickcast_testing::skipped(&format!(
-                    "{} paths: this CPU lacks {}",
-                    isa.name(),
-                    isa.requirement()
-                ));
-            }
-            ok
-        })
-        .collect()
-}
 
 fn views() -> Vec<Camera> {
     let c = Camera::default();

@@ -98,6 +98,88 @@ try {
   console.log('edited', JSON.stringify(edited), 'opacity', top[2], '->', Math.max(...ptsAfter.map((p) => p[2])));
   if (edited.h === soft.h) fail('image unchanged after editing an opacity point');
 
+  // Blend modes (issue #14): a MIP in the grey window, then its window narrowed, then through the TF's
+  // colours, a MinIP and an average; each changes the picture; back to compositing restores it.
+  const projHidden = () => page.evaluate(() => document.querySelector('.projection').hidden);
+  if (!(await projHidden())) fail('the projection controls show while compositing');
+  await page.selectOption('#mode', 'maximum');
+  n = await waitStill(n, 'switching to maximum');
+  const mip = await digest();
+  const mipReq = await page.evaluate(() => window.brickcast.settings());
+  console.log('maximum', JSON.stringify(mip), JSON.stringify(mipReq.window));
+  if (mip.h === edited.h) fail('image unchanged after switching to maximum');
+  if (await projHidden()) fail('the projection controls stay hidden for maximum');
+  if (!mipReq.window) fail('a MIP chosen after compositing has no grey window');
+  if (mip.lit < 1000) fail(`the MIP is nearly black (${mip.lit} lit pixels)`);
+  await page.fill('#proj-width', String(Math.max(1, Math.round(mipReq.window.width / 4))));
+  await page.dispatchEvent('#proj-width', 'change');
+  n = await waitStill(n, 'narrowing the window');
+  const narrow = await digest();
+  console.log('narrow window', JSON.stringify(narrow));
+  if (narrow.h === mip.h) fail('image unchanged after narrowing the window');
+  await page.uncheck('#proj-grey');
+  n = await waitStill(n, 'maximum through the TF');
+  const mipTf = await digest();
+  console.log('maximum through the TF', JSON.stringify(mipTf));
+  if (mipTf.h === narrow.h) fail('image unchanged after turning the grey window off');
+  const seen = [edited.h, mip.h, narrow.h, mipTf.h];
+  for (const mode of ['minimum', 'average']) {
+    await page.selectOption('#mode', mode);
+    n = await waitStill(n, `switching to ${mode}`);
+    const d = await digest();
+    console.log(mode, JSON.stringify(d));
+    if (seen.includes(d.h)) fail(`image unchanged after switching to ${mode}`);
+    seen.push(d.h);
+  }
+  await page.selectOption('#mode', 'composite');
+  n = await waitStill(n, 'switching back to composite');
+  const back = await digest();
+  if (back.h !== edited.h) fail('compositing again does not give the composited image back');
+  if (!(await projHidden())) fail('the projection controls show after switching back to composite');
+
+  // Jitter off and on again (issue #14): still frames change with it, and come back.
+  await page.uncheck('#jitter');
+  n = await waitStill(n, 'turning jitter off');
+  const unjittered = await digest();
+  const jitterOff = await page.evaluate(() => window.brickcast.settings().jitter);
+  console.log('jitter off', JSON.stringify(unjittered), jitterOff);
+  if (unjittered.h === back.h || jitterOff !== null) fail('turning jitter off changed nothing');
+  await page.check('#jitter');
+  n = await waitStill(n, 'turning jitter on');
+  if ((await digest()).h !== back.h) fail('jitter on again does not give the jittered image back');
+
+  // Crop box and clip plane (issue #14): each changes the picture; the request holds them; off restores.
+  const change = async (what, act) => {
+    await act();
+    n = await waitStill(n, what);
+    const d = await digest();
+    console.log(what, JSON.stringify(d));
+    return d;
+  };
+  const cropOn = await change('crop on (whole box)', () => page.check('#crop-on'));
+  // (Not the same bits: rays then start where the box's faces put them, a rounding away from the volume's.)
+  if (Math.abs(cropOn.lit - back.lit) > 0.01 * back.lit) fail('a crop box around the whole volume changed the image');
+  const setRange = (id, v) => page.evaluate(([id, v]) => {
+    const e = document.getElementById(id); e.value = String(v); e.dispatchEvent(new Event('change'));
+  }, [id, v]);
+  const cropped = await change('crop y to 0..0.6', () => setRange('crop-y1', 0.6));
+  const cropReq = await page.evaluate(() => window.brickcast.settings().crop);
+  console.log('crop request', JSON.stringify(cropReq));
+  if (cropped.h === back.h) fail('image unchanged after cropping');
+  if (!cropReq || cropReq.space !== 'voxel' || cropReq.max[1] >= cropReq.max[0]) fail('no crop of y in the request');
+  if (cropped.lit >= back.lit) fail(`cropping did not remove pixels (${cropped.lit} vs ${back.lit})`);
+  await change('crop off', () => page.uncheck('#crop-on'));
+  const clipped = await change('clip plane on', () => page.check('#clip-on'));
+  const clipReq = await page.evaluate(() => window.brickcast.settings().clip);
+  console.log('clip request', JSON.stringify(clipReq));
+  if (clipped.h === back.h || clipReq.length !== 1) fail('image unchanged after the clip plane');
+  const moved = await change('clip plane moved', () => setRange('clip-pos', 0.8));
+  if (moved.h === clipped.h) fail('image unchanged after moving the clip plane');
+  const sideways = await change('clip plane towards L', () => page.selectOption('#clip-normal', '1,0,0'));
+  if (sideways.h === moved.h) fail('image unchanged after turning the clip plane');
+  const unclipped = await change('clip plane off', () => page.uncheck('#clip-on'));
+  if (unclipped.h !== back.h) fail('the image does not come back with the clip plane off');
+
   // Double-click resets to the anterior view.
   await page.mouse.dblclick(cx, cy);
   n = await waitStill(n, 'double-click reset');

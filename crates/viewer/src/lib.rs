@@ -68,6 +68,7 @@ impl Loaded {
             transfer_syntax: report.transfer_syntax.as_ref().map(|t| t.name.clone()),
             dims: volume.dims(),
             spacing: volume.spacing(),
+            world_from_voxel: volume.world_from_voxel().m,
             modality: volume.metadata.modality.clone(),
             description: volume.metadata.description.clone(),
             value_range: [lo, hi],

@@ -191,6 +191,9 @@ pub struct VolumeInfo {
     pub dims: [usize; 3],
     /// mm.
     pub spacing: [f64; 3],
+    /// Patient coordinates (LPS, mm) of voxel indices, row-major 4 × 4 (what crop boxes and clip planes in
+    /// patient space are measured against).
+    pub world_from_voxel: [[f64; 4]; 4],
     /// `CT`, `MR`, ...
     pub modality: Option<String>,
     /// Series description.
@@ -245,8 +248,8 @@ pub enum ServerMsg {
     },
     /// A volume is loaded (at connection and after `open`).
     Volume {
-        /// Its description.
-        info: VolumeInfo,
+        /// Its description (boxed: the largest variant by far).
+        info: Box<VolumeInfo>,
         /// Its histogram.
         histogram: Histogram,
         /// The transfer function now in use (a default for the modality after an `open`).

@@ -264,6 +264,12 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
         height: h,
         camera,
         step,
+        // Jitter is for still frames: while the view moves, its noise would only flicker.
+        jitter: if v.interactive {
+            None
+        } else {
+            rs.request.jitter
+        },
         ..rs.request.clone()
     };
     let frame = rs.renderer.render(&req).map_err(|e| e.to_string())?;
@@ -306,7 +312,7 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
 
 fn volume_msg(rs: &RenderState) -> Message {
     text(&ServerMsg::Volume {
-        info: rs.loaded.info.clone(),
+        info: Box::new(rs.loaded.info.clone()),
         histogram: rs.loaded.histogram.clone(),
         tf: rs.tf.clone(),
     })

@@ -15,7 +15,8 @@ const cam = { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0] };
 let fitZoom = 1;          // display pixels per voxel of the last frame (to start wheel zoom from `fit`)
 let presets = [];
 // The render request's settings the page edits (the server's RenderRequest field names).
-let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto' };
+let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto',
+  mode: 'composite', window: null, jitter: 0, crop: null, clip: [] };
 let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24 };
 let points = [];          // editor points: {x (data units), a, r, g, b}
 let basePoints = null;    // points before the window sliders moved them
@@ -59,10 +60,17 @@ function onText(m) {
       stats.volume = m.info;
       histogram = m.histogram;
       valueRange = m.info.value_range;
+      // The projections' grey window starts as the scan's whole value range.
+      if (!settings.window) {
+        $('proj-level').value = Math.round((valueRange[0] + valueRange[1]) / 2);
+        $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
+      }
       showInfo(m.info);
       $('load-progress').hidden = true;
       setTf(m.tf);
       resetView();
+      // A crop box and clip plane are fractions of the scan: the new scan's.
+      if ($('crop-on').checked || $('clip-on').checked) settingsChanged();
       break;
     case 'listing': showListing(m); break;
     case 'progress': {
@@ -398,18 +406,80 @@ function syncSettingsInputs() {
   $('step').value = settings.step;
   $('classification').value = settings.classification;
   $('isa').value = settings.isa;
+  $('mode').value = settings.mode;
+  $('jitter').checked = settings.jitter !== null;
+  $('crop-on').checked = settings.crop !== null;
+  $('clip-on').checked = settings.clip.length > 0;
+  $('proj-grey').checked = settings.window !== null;
+  if (settings.window) { $('proj-level').value = settings.window.level; $('proj-width').value = settings.window.width; }
+  showModeControls();
   $('ka').value = shadingCoef.ambient; $('kd').value = shadingCoef.diffuse;
   $('ks').value = shadingCoef.specular; $('shininess').value = shadingCoef.shininess;
 }
+// The projections shade and classify nothing of their own: their window replaces shading's controls.
+function showModeControls() {
+  const projection = $('mode').value !== 'composite';
+  for (const e of document.querySelectorAll('.projection')) e.hidden = !projection;
+  for (const id of ['proj-level', 'proj-width']) $(id).disabled = !$('proj-grey').checked;
+  for (const e of document.querySelectorAll('.crop')) e.hidden = !$('crop-on').checked;
+  for (const e of document.querySelectorAll('.clip')) e.hidden = !$('clip-on').checked;
+}
+// The crop box from its sliders (fractions of each voxel axis), in voxel indices; null when off.
+function cropRequest() {
+  if (!$('crop-on').checked || !stats.volume) return null;
+  const dims = stats.volume.dims;
+  const min = [], max = [];
+  ['x', 'y', 'z'].forEach((a, i) => {
+    const u = Number($(`crop-${a}0`).value), v = Number($(`crop-${a}1`).value);
+    const n = dims[i] - 1;
+    min.push(Math.min(u, v) * n);
+    // A box at least a voxel thick (the request wants min < max).
+    max.push(Math.max(Math.max(u, v) * n, Math.min(u, v) * n + 1));
+  });
+  return { space: 'voxel', min, max };
+}
+// The clip plane: a normal (a patient axis, or the current view direction) and a position between the
+// volume's extremes along it; [] when off.
+function clipRequest() {
+  if (!$('clip-on').checked || !stats.volume) return [];
+  let n;
+  if ($('clip-normal').value === 'view') {
+    const az = cam.azimuth * Math.PI / 180, el = cam.elevation * Math.PI / 180;
+    // The camera's view direction (Camera::basis): what lies beyond the plane, seen from here, is kept.
+    n = [-Math.sin(az) * Math.cos(el), Math.cos(az) * Math.cos(el), -Math.sin(el)];
+  } else {
+    n = $('clip-normal').value.split(',').map(Number);
+  }
+  const m = stats.volume.world_from_voxel, dims = stats.volume.dims;
+  let lo = Infinity, hi = -Infinity;
+  for (let c = 0; c < 8; c++) {
+    const v = [c & 1 ? dims[0] - 1 : 0, c & 2 ? dims[1] - 1 : 0, c & 4 ? dims[2] - 1 : 0];
+    const p = [0, 1, 2].map((r) => m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2] + m[r][3]);
+    const d = n[0] * p[0] + n[1] * p[1] + n[2] * p[2];
+    lo = Math.min(lo, d); hi = Math.max(hi, d);
+  }
+  return [{ normal: n, d: lo + Number($('clip-pos').value) * (hi - lo) }];
+}
 function settingsChanged() {
   const step = Number($('step').value);
+  const level = Number($('proj-level').value), width = Number($('proj-width').value);
   settings = { shading: $('shading').checked, gradient: $('gradient').value,
-    step: Number.isFinite(step) ? step : 0.5, classification: $('classification').value, isa: $('isa').value };
+    step: Number.isFinite(step) ? step : 0.5, classification: $('classification').value, isa: $('isa').value,
+    mode: $('mode').value, jitter: $('jitter').checked ? 0 : null, crop: cropRequest(), clip: clipRequest(),
+    window: $('proj-grey').checked ? { level: Number.isFinite(level) ? level : 0, width: Number.isFinite(width) ? width : 1 } : null };
+  showModeControls();
   // The server checks every value (RenderRequest::validate) and answers an error for one out of range.
   send({ type: 'settings', request: settings });
   requestView(false);
 }
-['shading', 'gradient', 'step', 'classification', 'isa'].forEach((id) => $(id).addEventListener('change', settingsChanged));
+['shading', 'jitter', 'gradient', 'step', 'classification', 'isa', 'proj-grey', 'proj-level', 'proj-width',
+  'crop-on', 'crop-x0', 'crop-x1', 'crop-y0', 'crop-y1', 'crop-z0', 'crop-z1', 'clip-on', 'clip-normal', 'clip-pos']
+  .forEach((id) => $(id).addEventListener('change', settingsChanged));
+// A projection chosen after compositing starts with the grey window (what a MIP is read with).
+$('mode').addEventListener('change', () => {
+  if (settings.mode === 'composite' && $('mode').value !== 'composite') $('proj-grey').checked = true;
+  settingsChanged();
+});
 [['ka', 'ambient'], ['kd', 'diffuse'], ['ks', 'specular'], ['shininess', 'shininess']].forEach(([id, key]) =>
   $(id).addEventListener('change', () => {
     const v = Number($(id).value);
@@ -449,6 +519,7 @@ function openScan(path) {
 }
 
 // For tests: nothing requested or in flight, and the opacity points in page coordinates.
+stats.settings = () => settings;
 stats.idle = () => sentAt.size === 0 && wantInteractive === null && !drag && tfDrag < 0;
 stats.tfPoints = () => {
   const r = tfCanvas.getBoundingClientRect();

@@ -184,6 +184,9 @@ _FIELDS = (
     "shading",
     "classification",
     "mode",
+    "window",
+    "crop",
+    "clip",
     "skip",
     "gradient_cache",
     "isa",
@@ -297,6 +300,49 @@ def _request(volume: Volume, tf: Any, settings: Mapping[str, Any], base: Optiona
             except (TypeError, ValueError):
                 raise InvalidRequest("pan %r is not (x, y) in pixels" % (value,)) from None
             _check_finite("pan", camera["pan"])
+        elif key == "jitter":
+            # A seed; False turns it off (None, as everywhere, leaves the default: on).
+            if value is False:
+                req["jitter"] = None
+            elif value is True:
+                req.pop("jitter", None)
+            else:
+                req["jitter"] = value
+        elif key == "crop":
+            # The request's {"space", "min", "max"}, or three (low, high) pairs in patient mm.
+            if isinstance(value, Mapping):
+                req["crop"] = dict(value)
+            else:
+                try:
+                    (x0, x1), (y0, y1), (z0, z1) = value
+                    req["crop"] = {"space": "patient", "min": [float(x0), float(y0), float(z0)],
+                                   "max": [float(x1), float(y1), float(z1)]}
+                except (TypeError, ValueError):
+                    raise InvalidRequest("crop %r is not ((x0, x1), (y0, y1), (z0, z1)) in mm" % (value,)) from None
+        elif key == "clip":
+            # Planes as the request's {"normal", "d"} or (nx, ny, nz, d): keeps normal · p >= d (patient mm).
+            planes = []
+            try:
+                for p in value:
+                    if isinstance(p, Mapping):
+                        planes.append(dict(p))
+                    else:
+                        nx, ny, nz, d = p
+                        planes.append({"normal": [float(nx), float(ny), float(nz)], "d": float(d)})
+            except (TypeError, ValueError):
+                raise InvalidRequest("clip %r is not a list of (nx, ny, nz, d) planes" % (value,)) from None
+            req["clip"] = planes
+        elif key == "window":
+            # (level, width) in data units, or the request's own {"level": .., "width": ..}.
+            if isinstance(value, Mapping):
+                req["window"] = dict(value)
+            else:
+                try:
+                    level, width = value
+                    req["window"] = {"level": float(level), "width": float(width)}
+                except (TypeError, ValueError):
+                    raise InvalidRequest("window %r is not (level, width) in data units" % (value,)) from None
+            _check_finite("window", list(req["window"].values()))
         elif key in _CAMERA:
             camera[key] = value
         elif key in _FIELDS:
@@ -355,12 +401,13 @@ def render(
     shade: Optional[bool] = None,
     classification: Optional[str] = None,
     blending: Optional[str] = None,
+    window: Optional[Tuple[float, float]] = None,
     skip: Optional[str] = None,
     gradient_cache: Optional[str] = None,
     isa: Optional[str] = None,
     threads: Optional[int] = None,
     ert: Optional[float] = None,
-    jitter: Optional[int] = None,
+    jitter: Union[int, bool, None] = None,
     reference: Optional[bool] = None,
     tile: Optional[int] = None,
     opacity: Any = None,
@@ -382,10 +429,15 @@ def render(
     Camera: ``azimuth`` about the superior axis (90 = from the patient's left), ``elevation`` (positive looks
     down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels). ``step`` is the
     sample distance in voxels; ``gradient`` ``"neumann"``/``"central"``...; ``shade`` Blinn-Phong shading;
-    ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"``; ``skip``
+    ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"`` or an intensity
+    projection ``"maximum"``/``"minimum"``/``"average"``, shown in grey through ``window`` ``(level, width)``
+    (data units) or, without it, through the transfer function's colours; ``crop`` ``((x0, x1), (y0, y1),
+    (z0, z1))`` in patient mm (or the request's ``{"space": "voxel", "min": .., "max": ..}``) and ``clip``, a
+    list of planes ``(nx, ny, nz, d)`` keeping ``n · p >= d`` (patient mm); ``skip``
     ``"none"``/``"bricks"``/``"octree"``/``"all"``; ``gradient_cache`` ``"none"``/``"cell"``/``"brick"``;
     ``isa`` ``"auto"``/``"scalar"``/``"avx2"``/``"avx512"``; ``threads``; ``ert`` (early ray termination
-    opacity); ``jitter`` (a seed); ``reference`` (the plain reference renderer); ``tile`` (pixels).
+    opacity); ``jitter`` (a seed of the per-pixel offset of each ray's first sample, on by default;
+    ``False`` turns it off); ``reference`` (the plain reference renderer); ``tile`` (pixels).
 
     PyVista's ``opacity`` (a curve name such as ``"linear"`` or ``"sigmoid"``, or opacities spread evenly over
     ``clim``, default the value range) replaces the transfer function's opacity; ``ambient``, ``diffuse``,
@@ -395,7 +447,7 @@ def render(
     """
     s = dict(
         size=size, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, pan=pan, step=step,
-        gradient=gradient, shading=shade, classification=classification, mode=blending, skip=skip,
+        gradient=gradient, shading=shade, classification=classification, mode=blending, window=window, skip=skip,
         gradient_cache=gradient_cache, isa=isa, threads=threads, ert=ert, jitter=jitter, reference=reference,
         tile=tile, opacity=opacity, clim=clim, ambient=ambient, diffuse=diffuse, specular=specular,
         specular_power=specular_power,

@@ -70,12 +70,15 @@ def test_simpleitk_ct_series_matches_bc_load_in_values_and_geometry(data):
     assert vol.value_range == ref.value_range
     np.testing.assert_array_equal(vol.to_numpy(), ref.to_numpy())
     # Same values, stored with another offset (SimpleITK's int16 HU against the DICOM's raw unsigned bits):
-    # interpolation rounds differently in the last float bits, so frames agree to one 8-bit step, not bit
-    # for bit (the oblique MR, unsigned in both, is bit for bit above).
+    # interpolation rounds differently in the last float bits, so frames agree to an 8-bit step or two, not
+    # bit for bit (the oblique MR, unsigned in both, is bit for bit above). Measured: at most 1 without
+    # jitter, 2 with it (a rounding can end a ray one sample sooner or later).
     for tf in ("ct-bone", "ct-soft-tissue"):
-        a = np.asarray(bc.render(vol, tf, size=(128, 128), azimuth=30), dtype=int)
-        b = np.asarray(bc.render(ref, tf, size=(128, 128), azimuth=30), dtype=int)
-        assert np.abs(a - b).max() <= 1 and np.count_nonzero(a != b) <= a.size // 1000
+        for jitter in (False, None):
+            a = np.asarray(bc.render(vol, tf, size=(128, 128), azimuth=30, jitter=jitter), dtype=int)
+            b = np.asarray(bc.render(ref, tf, size=(128, 128), azimuth=30, jitter=jitter), dtype=int)
+            tol = 1 if jitter is False else 2
+            assert np.abs(a - b).max() <= tol and np.count_nonzero(a != b) <= a.size // 1000, (tf, jitter)
 
 
 def test_to_numpy_gives_the_data_back_in_both_axis_orders(data):

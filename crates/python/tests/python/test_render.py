@@ -24,6 +24,24 @@ FRAMES = [
      ["--tf", "mr-default", "--size", "128x128", "--elevation", "-30", "--ert", "0.9"]),
     ("totalseg-ct-nifti/example_ct.nii.gz", dict(tf="ct-vessels", size=(144, 112), gradient="central", reference=True),
      ["--tf", "ct-vessels", "--size", "144x112", "--gradient", "central", "--reference"]),
+    # Issue #14: jitter off and reseeded; the intensity projections, in a grey window and through the TF.
+    ("totalseg-ct-nifti/example_ct.nii.gz", dict(tf="ct-soft-tissue", size=(128, 128), jitter=False),
+     ["--tf", "ct-soft-tissue", "--size", "128x128", "--no-jitter"]),
+    ("totalseg-ct-nifti/example_ct.nii.gz", dict(tf="ct-soft-tissue", size=(128, 128), jitter=7),
+     ["--tf", "ct-soft-tissue", "--size", "128x128", "--jitter", "7"]),
+    ("prism-avm-cta-nifti/AVM.nii.gz", dict(blending="maximum", window=(280, 560), size=(160, 160), elevation=90),
+     ["--mode", "maximum", "--window", "280,560", "--size", "160x160", "--elevation", "90"]),
+    ("lidc-chest-ct-dicom/dicom", dict(mode="average", window={"level": -400, "width": 1200}, size=(128, 96)),
+     ["--mode", "average", "--window", "-400,1200", "--size", "128x96"]),
+    ("lidc-chest-ct-dicom/dicom", dict(tf="ct-vessels", blending="minimum", size=(120, 120), azimuth=60),
+     ["--tf", "ct-vessels", "--mode", "minimum", "--size", "120x120", "--azimuth", "60"]),
+    # Crop box and clip planes.
+    ("lidc-chest-ct-dicom/dicom", dict(size=(128, 128), crop=((-176, 174), (-1000, 262.9), (-1000, 1000)),
+                                       clip=[(0, 1, 0, 60)]),
+     ["--size", "128x128", "--crop=-176:174,-1000:262.9,-1000:1000", "--clip", "0,1,0,60"]),
+    ("lidc-chest-ct-dicom/dicom", dict(size=(96, 96), crop={"space": "voxel", "min": [0, 0, 0], "max": [511, 412, 274]},
+                                       clip=[{"normal": [1, 0, 0.5], "d": -40}], azimuth=30),
+     ["--size", "96x96", "--crop", "vox:0:511,0:412,0:274", "--clip=1,0,0.5,-40", "--azimuth", "30"]),
 ]
 
 _vols = {}

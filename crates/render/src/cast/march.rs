@@ -110,6 +110,8 @@ pub(crate) struct Ray {
     pub acc: [f32; 3],
     /// Transmittance (1 − opacity).
     pub t: f32,
+    /// The intensity projection so far (projection frames).
+    pub proj: crate::project::ProjState,
     pub px: u32,
     pub py: u32,
     /// No samples left to march.
@@ -224,13 +226,19 @@ pub(crate) fn node_words(nodes: &BrickNodes) -> [i32; 16] {
     std::array::from_fn(|w| (nodes.l2[w >> 1] >> (32 * (w & 1))) as u32 as i32)
 }
 
-/// Lanes whose cell (brick-local `l`) lies in a level-2 node that may be visible.
+/// The level-2 node of each lane's cell (brick-local `l`).
 #[inline(always)]
-fn node_visible<S: Simd>(s: S, words: &[i32; 16], l: &[S::I; 3]) -> S::M {
+fn node_of<S: Simd>(s: S, l: &[S::I; 3]) -> S::I {
     let sx = s.table16(&SPREAD8, s.i_shr::<2>(l[0]));
     let sy = s.table16(&SPREAD8, s.i_shr::<2>(l[1]));
     let sz = s.table16(&SPREAD8, s.i_shr::<2>(l[2]));
-    let node = sx | s.i_shl::<1>(sy) | s.i_shl::<2>(sz);
+    sx | s.i_shl::<1>(sy) | s.i_shl::<2>(sz)
+}
+
+/// Lanes whose cell (brick-local `l`) lies in a level-2 node that may be visible.
+#[inline(always)]
+fn node_visible<S: Simd>(s: S, words: &[i32; 16], l: &[S::I; 3]) -> S::M {
+    let node = node_of(s, l);
     let word = s.table16(words, s.i_shr::<5>(node));
     let bit = s.i_shrv(word, node & s.i_splat(31)) & s.i_splat(1);
     s.i_eq(bit, s.i_splat(1))
@@ -258,6 +266,11 @@ pub(crate) struct RayLanes {
     lo: [[i32; 16]; 3],
     dhi: [[i32; 16]; 3],
     dlo: [[i32; 16]; 3],
+    /// Projection frames: the lane's ray's value when it entered the lane, as [`Projector::lane_bound`]
+    /// gives it (a sample can change the ray only in a node whose table entry is above it).
+    ///
+    /// [`Projector::lane_bound`]: crate::project::Projector::lane_bound
+    bound: [f32; 16],
     live: u32,
     /// Next entry of the pass's queue of rays.
     next: usize,
@@ -273,6 +286,7 @@ impl RayLanes {
             lo: [[0; 16]; 3],
             dhi: [[0; 16]; 3],
             dlo: [[0; 16]; 3],
+            bound: [0.0; 16],
             live: 0,
             next: 0,
         }
@@ -307,13 +321,29 @@ fn enter<const SKIP: u8>(
         let cell = cell_of(k.position(r, at));
         let local = [0, 1, 2].map(|i| cell[i] - base[i]);
         if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
-            if SKIP >= SKIP_BRICKS && !class.brick_visible(k.bricks.brick_of(cell)) {
+            if SKIP >= SKIP_BRICKS {
+                let b = k.bricks.brick_of(cell);
+                if !class.brick_visible(b) || k.settled(b, &ray.proj) {
+                    c.skipped_brick += jump(k, r, &mut at, cell, BRICK_SHIFT as u32);
+                    c.jumps[0] += 1;
+                    continue;
+                }
+            }
+            ray.k = at;
+            return None;
+        }
+        if SKIP >= SKIP_BRICKS && k.proj.is_some() {
+            // A projection whose value this brick cannot change passes through it (its value is the one its
+            // earlier bricks' samples left: samples still in the chunk only raise a maximum or lower a
+            // minimum, so the test errs safe).
+            let b = k.bricks.brick_of(cell);
+            if k.settled(b, &ray.proj) {
                 c.skipped_brick += jump(k, r, &mut at, cell, BRICK_SHIFT as u32);
                 c.jumps[0] += 1;
                 continue;
             }
-            ray.k = at;
-            return None;
+            // (Jumping this brick's level-0 and level-1 nodes that cannot change the ray, at entry, was
+            // tried: a third of the steps on the chest CT, but the scalar jumps cost more than the steps.)
         }
         return Some(at);
     }
@@ -350,6 +380,9 @@ fn refill<const SKIP: u8>(
         st.id[l] = id as i32;
         st.at[l] = at as i32;
         st.kend[l] = r.k_end as i32;
+        if let Some(p) = k.proj {
+            st.bound[l] = p.lane_bound(&ray.proj);
+        }
         for a in 0..3 {
             st.hi[a][l] = (p[a] >> 32) as i32;
             st.lo[a][l] = p[a] as u32 as i32;
@@ -385,6 +418,15 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     let brick = s.i_splat(BRICK as i32);
     let one = s.i_splat(1);
     let unit = s.f_splat(FRACTION_UNIT);
+    if let Some(p) = k.proj {
+        // The lanes' rays' values as the chunks composited so far left them (a tighter bound).
+        let mut bits = st.live;
+        while bits != 0 {
+            let l = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            st.bound[l] = p.lane_bound(&rays[st.id[l] as usize].proj);
+        }
+    }
     refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
     let mut id = s.i_load(&st.id);
     let mut at = s.i_load(&st.at);
@@ -417,6 +459,16 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     if SKIP == SKIP_ALL {
         bp.cic_snapshot();
     }
+    // Projections: the brick's node table and the lanes' bounds (see `RayLanes::bound`).
+    let node_table = if SKIP >= SKIP_OCTREE {
+        bp.node_values.as_deref()
+    } else {
+        None
+    };
+    let mut bound = s.f_load(&st.bound);
+    // (Tried and dropped, on the chest CT: raising the bound within a pass from the minimum of nodes all of
+    // whose samples count skipped 0.03% more samples for a gather per step; level-1 node values in register
+    // tables instead of the level-2 gather cost the same and skipped 11% fewer samples.)
     // The columns as arrays (not their boxes: one address load each, here).
     let out_key = &mut *out.key;
     let (out_fx, out_fy, out_fz) = (&mut *out.fx, &mut *out.fy, &mut *out.fz);
@@ -469,11 +521,19 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
             }
             live = s.m_from_bits(st.live);
             ray_key = s.i_shl::<CELL_BITS>(id);
+            bound = s.f_load(&st.bound);
             continue;
         }
         let mut act = stay;
         if SKIP >= SKIP_OCTREE {
-            act = act & node_visible(s, &bp.words, &l);
+            if let Some(t) = node_table {
+                // A projection: only nodes that may be visible (the table's entry is below every bound
+                // otherwise) and whose values may change the ray's.
+                let entry = s.i_to_f(s.gather_u32(&t[..], node_of(s, &l), act));
+                act = act & s.f_gt(entry, bound);
+            } else {
+                act = act & node_visible(s, &bp.words, &l);
+            }
             skipped_octree += (s.m_bits(stay) & !s.m_bits(act)).count_ones() as u64;
         }
         if SKIP == SKIP_ALL {

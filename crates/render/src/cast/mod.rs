@@ -64,6 +64,9 @@ pub(crate) struct BrickPass<'a> {
     /// The brick's level-2 octree bits as sixteen words (a register table).
     pub words: [i32; 16],
     pub cic: CicView<'a>,
+    /// Projection frames that skip by node values: per level-2 node,
+    /// [`crate::project::Projector::node_entry`].
+    pub node_values: Option<Box<[u32; 512]>>,
 }
 
 impl<'a> BrickPass<'a> {
@@ -96,6 +99,8 @@ pub(crate) struct Scratch {
     memo: CellMemo,
     /// Room for a brick pass's CIC snapshot.
     snapshot: Option<Box<[u32; 1024]>>,
+    /// Room for a brick pass's node values (projections).
+    node_values: Option<Box<[u32; 512]>>,
     counters: Counters,
 }
 
@@ -109,6 +114,7 @@ impl Scratch {
             cache: GradCache::new(),
             memo: CellMemo::new(),
             snapshot: Some(Box::new([0; 1024])),
+            node_values: Some(Box::new([0; 512])),
             counters: Counters::default(),
         }
     }
@@ -211,11 +217,25 @@ pub(crate) fn render(
                         rect,
                     },
                 );
-                let px = sc
-                    .rays
-                    .iter()
-                    .map(|r| [r.acc[0], r.acc[1], r.acc[2], 1.0 - r.t])
-                    .collect();
+                let px = match k.proj {
+                    Some(p) => sc
+                        .rays
+                        .iter()
+                        .map(|r| {
+                            // A ray that entered the volume has samples, even if none was traced.
+                            if r.setup.k_end > 0 {
+                                p.pixel(&r.proj)
+                            } else {
+                                [0.0; 4]
+                            }
+                        })
+                        .collect(),
+                    None => sc
+                        .rays
+                        .iter()
+                        .map(|r| [r.acc[0], r.acc[1], r.acc[2], 1.0 - r.t])
+                        .collect(),
+                };
                 (t, px, std::mem::take(&mut sc.counters))
             },
         )
@@ -281,6 +301,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                 k: 0,
                 acc: [0.0; 3],
                 t: 1.0,
+                proj: crate::project::ProjState::EMPTY,
                 px: px as u32,
                 py: py as u32,
                 ended: false,
@@ -333,12 +354,24 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             },
             sc.snapshot.take().unwrap_or_else(|| Box::new([0; 1024])),
         );
+        // Projections that skip by value: the brick's level-2 node values (margins included).
+        let node_values = match (k.proj, k.stats) {
+            (Some(p), Some(stats)) if p.skips_nodes() && ctx.skip >= SKIP_OCTREE => {
+                let mut t = sc.node_values.take().unwrap_or_else(|| Box::new([0; 512]));
+                for (n, e) in t.iter_mut().enumerate() {
+                    *e = p.node_entry(stats.node_range(b, 2, n), nodes.node_visible(n));
+                }
+                Some(t)
+            }
+            _ => None,
+        };
         let mut bp = BrickPass {
             base: bc.map(|v| (v * BRICK) as i32),
             tables: sample::window_tables(&window),
             window,
             words,
             cic,
+            node_values,
         };
         sc.cache.begin_brick();
         if ctx.gc == GC_CELL {
@@ -384,6 +417,9 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             chunk(s, ctx, &mut bp, sc);
         }
         chunk(s, ctx, &mut bp, sc);
+        if let Some(t) = bp.node_values.take() {
+            sc.node_values = Some(t);
+        }
         let (marked, snapshot) = bp.cic.finish();
         sc.counters.cic_marked += marked;
         sc.snapshot = Some(snapshot);
@@ -412,7 +448,9 @@ fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool
     }
     let t1 = crate::simd::cycles();
     let (cache, memo) = (&mut sc.cache, &mut sc.memo);
+    // Projections need the value alone: no colour, no gradient.
     match ctx.gc {
+        _ if k.proj.is_some() => {}
         GC_NONE => shade::shade::<S, GC_NONE>(s, k, bp, buf, cache, memo, c),
         GC_CELL => shade::shade::<S, GC_CELL>(s, k, bp, buf, cache, memo, c),
         _ => shade::shade::<S, GC_BRICK>(s, k, bp, buf, cache, memo, c),
@@ -443,6 +481,7 @@ impl Ray {
             k: 0,
             acc: [0.0; 3],
             t: 1.0,
+            proj: crate::project::ProjState::EMPTY,
             px,
             py,
             ended: true,

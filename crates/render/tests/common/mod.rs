@@ -1,0 +1,41 @@
+//! Helpers shared by the render crate's integration tests.
+#![allow(dead_code)]
+
+use brickcast_render::Isa;
+use brickcast_volume::Volume;
+
+/// The instruction sets this CPU has; the others are reported as skipped.
+pub fn isas() -> Vec<Isa> {
+    Isa::CONCRETE
+        .into_iter()
+        .filter(|isa| {
+            let ok = isa.available();
+            if !ok {
+                brickcast_testing::skipped(&format!(
+                    "{} paths: this CPU lacks {}",
+                    isa.name(),
+                    isa.requirement()
+                ));
+            }
+            ok
+        })
+        .collect()
+}
+
+/// A scan of `../shared/data` by its relative path; `None` (reported) when the data folder is absent.
+pub fn scan(rel: &str) -> Option<Volume> {
+    let p = brickcast_testing::data_path(rel)?;
+    let (vol, _) = brickcast_formats::load(
+        p.to_str().expect("UTF-8 path"),
+        &Default::default(),
+        &brickcast_formats::no_progress,
+    )
+    .unwrap_or_else(|e| panic!("{rel}: {e}"));
+    Some(vol)
+}
+
+/// The built-in phantom, `n` voxels a side.
+pub fn phantom(n: usize) -> Volume {
+    brickcast_formats::phantom::generate([n, n, n], u64::MAX, &brickcast_formats::no_progress)
+        .expect("phantom")
+}
