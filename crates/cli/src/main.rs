@@ -121,14 +121,17 @@ pub(crate) struct ViewArgs {
     /// Classification order.
     #[arg(long, default_value = "post", value_parser = variant::<ClassifyMode>())]
     pub classification: ClassifyMode,
-    /// How samples make a pixel: compositing, or maximum / minimum / average intensity projection (MIP,
-    /// MinIP, AIP) of the data values.
+    /// How samples make a pixel: compositing, maximum / minimum / average intensity projection (MIP,
+    /// MinIP, AIP) of the data values, or the shaded isosurface at `--iso`.
     #[arg(long, default_value = "composite", value_parser = variant::<BlendMode>())]
     pub mode: BlendMode,
     /// Grey window of the projections, LEVEL,WIDTH in data units (e.g. 300,1200 for CT angiography);
     /// without it a projection shows the transfer function's colour and opacity at each ray's value.
     #[arg(long, value_parser = parse_window, allow_hyphen_values = true, value_name = "LEVEL,WIDTH")]
     pub window: Option<Window>,
+    /// The iso value of `--mode isosurface`, data units (HU for CT; e.g. 300 for bone).
+    #[arg(long, allow_hyphen_values = true, value_name = "VALUE")]
+    pub iso: Option<f64>,
     /// Crop box X0:X1,Y0:Y1,Z0:Z1 in patient coordinates (LPS, mm), or in voxel indices with the prefix
     /// `vox:` (e.g. `vox:0:511,0:380,0:274` removes the rows behind y = 380): only what lies inside is
     /// rendered.
@@ -300,6 +303,7 @@ impl ViewArgs {
             mode: self.mode,
             window: self.window,
             jitter: (!self.no_jitter).then_some(self.jitter),
+            iso: self.iso,
             crop: self.crop,
             clip: self.clip.clone(),
             isa: self.isa,
@@ -513,6 +517,7 @@ fn main() -> ExitCode {
                 window: None,
                 jitter: 0,
                 no_jitter: false,
+                iso: None,
                 crop: None,
                 clip: Vec::new(),
                 isa: Isa::Auto,

@@ -65,6 +65,8 @@ pub(crate) struct Kernel<'a> {
     pub stats: Option<&'a brickcast_accel::BrickStats>,
     /// Crop box and clip planes: rays are shortened to the part inside them.
     pub clip: Option<&'a crate::clip::Clipper>,
+    /// The isosurface, when the frame is one (then classification is post; stage 3 does not run).
+    pub iso: Option<&'a crate::iso::IsoSurface>,
 }
 
 /// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
@@ -544,6 +546,7 @@ mod tests {
                 proj: None,
                 stats: None,
                 clip: None,
+                iso: None,
             };
             // Origins 50 voxels back from points in and around the box (integer points graze faces).
             let target = if case % 3 == 0 {

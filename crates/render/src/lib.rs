@@ -29,6 +29,7 @@ pub mod camera;
 mod cast;
 mod clip;
 pub mod gradient;
+mod iso;
 mod kernel;
 mod plan;
 mod prepare;
@@ -373,6 +374,10 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             .mode
             .is_projection()
             .then(|| project::Projector::new(req.mode, req.window, &tf, &self.volume));
+        let isosurface = match (req.mode, req.iso) {
+            (BlendMode::Isosurface, Some(v)) => Some(iso::IsoSurface::new(v, &tf, &self.volume)),
+            _ => None,
+        };
         let (tf, classification) = req.classification_tf().map_err(RequestError::from)?;
         let shading = req.shading && projector.is_none();
         let (classified, class_report) =
@@ -411,6 +416,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             proj: projector.as_ref(),
             stats: Some(&self.stats),
             clip: clipper.as_ref(),
+            iso: isosurface.as_ref(),
         };
         let mut counters = Counters::default();
         // Vector gathers need every brick's neighbourhood within i32 offsets (slices up to about 8192 × 8192

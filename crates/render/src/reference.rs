@@ -42,6 +42,23 @@ pub(crate) fn render(
                 out[py * width + px] = p.pixel(&st);
                 continue;
             }
+            if let Some(iso) = k.iso {
+                // An isosurface: the first sample that reaches the value, refined and shaded.
+                for s in 0..r.k_end {
+                    let (c, f) = k.locate(&r, s);
+                    let v = k.corners(c);
+                    counters.samples_taken += 1;
+                    let Some(val) = k.classify_value(&v, f) else {
+                        continue;
+                    };
+                    counters.samples_visible += 1;
+                    if let Some(pixel) = k.iso_pixel(iso, &r, c, f, val) {
+                        out[py * width + px] = pixel;
+                        break;
+                    }
+                }
+                continue;
+            }
             let mut acc = [0.0f32; 3];
             let mut t = 1.0f32;
             for s in 0..r.k_end {

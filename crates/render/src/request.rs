@@ -12,7 +12,7 @@
 //!  "camera": {"projection": "orthographic", "azimuth": 30, "elevation": 10, "roll": 0, "zoom": "fit",
 //!             "pan": [0, 0]},
 //!  "tf": "ct-soft-tissue", "step": 0.5, "gradient": "neumann", "shading": true, "classification": "post",
-//!  "mode": "composite", "window": null, "crop": null, "clip": [], "skip": "all", "gradient_cache": "brick", "isa": "auto", "threads": null,
+//!  "mode": "composite", "window": null, "iso": null, "crop": null, "clip": [], "skip": "all", "gradient_cache": "brick", "isa": "auto", "threads": null,
 //!  "ert": 0.99, "jitter": 0, "reference": false, "tile": 64}
 //! ```
 //! `tf` is a preset name or a transfer function object in the format of [`crate::tf`]; `zoom` is `"fit"` or
@@ -93,12 +93,18 @@ pub enum BlendMode {
     Minimum,
     /// Average intensity projection: the mean of the values along the ray.
     Average,
+    /// The shaded surface where the data value first reaches [`RenderRequest::iso`] along the ray,
+    /// coloured by the transfer function at that value.
+    Isosurface,
 }
 
 impl BlendMode {
     /// True for the intensity projections (a value per ray, no compositing, no shading).
     pub fn is_projection(self) -> bool {
-        !matches!(self, BlendMode::Composite)
+        matches!(
+            self,
+            BlendMode::Maximum | BlendMode::Minimum | BlendMode::Average
+        )
     }
 }
 
@@ -228,6 +234,8 @@ pub struct RenderRequest {
     /// Grey-level window of the intensity projections (`None`: the transfer function's colours); composite
     /// frames ignore it.
     pub window: Option<Window>,
+    /// The iso value of `isosurface` frames, data units (HU for CT).
+    pub iso: Option<f64>,
     /// Crop box (`None`: the whole volume).
     pub crop: Option<Crop>,
     /// Clip planes (at most [`MAX_CLIP_PLANES`]); everything on their far side is removed.
@@ -267,6 +275,7 @@ impl Default for RenderRequest {
             classification: ClassifyMode::Post,
             mode: BlendMode::Composite,
             window: None,
+            iso: None,
             crop: None,
             clip: Vec::new(),
             skip: Skip::All,
@@ -380,6 +389,23 @@ impl RenderRequest {
                 ));
             }
         }
+        match (self.mode, self.iso) {
+            (BlendMode::Isosurface, None) => {
+                return Err(out_of_range(
+                    "iso",
+                    "none",
+                    "an iso value (data units) for mode isosurface",
+                ))
+            }
+            (_, Some(v)) if !(v.is_finite() && v.abs() <= MAX_WINDOW) => {
+                return Err(out_of_range(
+                    "iso",
+                    v,
+                    format!("finite, at most {MAX_WINDOW:e} in magnitude (data units)"),
+                ))
+            }
+            _ => {}
+        }
         if let Some(c) = self.crop {
             for i in 0..3 {
                 let ok = |v: f64| v.is_finite() && v.abs() <= MAX_CLIP_COORD;
@@ -444,16 +470,17 @@ impl RenderRequest {
 
     /// The transfer function and classification order that frames of this request classify with (what
     /// [`crate::Renderer::prepare`] should be given to warm their caches): the request's own; for an
-    /// intensity projection post-classification, and with a window the window's ramp as the opacity.
+    /// intensity projection post-classification, and with a window the window's ramp as the opacity; for an
+    /// isosurface post-classification and a step at the iso value.
     pub fn classification_tf(&self) -> Result<(TransferFunction, ClassifyMode), TfError> {
         let tf = self.tf.resolve()?;
-        Ok(if self.mode.is_projection() {
-            (
+        Ok(match (self.mode, self.iso) {
+            (m, _) if m.is_projection() => (
                 crate::project::projection_tf(self.mode, self.window, &tf),
                 ClassifyMode::Post,
-            )
-        } else {
-            (tf, self.classification)
+            ),
+            (BlendMode::Isosurface, Some(iso)) => (crate::iso::iso_tf(iso, &tf), ClassifyMode::Post),
+            _ => (tf, self.classification),
         })
     }
 
@@ -506,8 +533,10 @@ impl Variants for BlendMode {
         BlendMode::Maximum,
         BlendMode::Minimum,
         BlendMode::Average,
+        BlendMode::Isosurface,
     ];
-    const NAMES: &'static [&'static str] = &["composite", "maximum", "minimum", "average"];
+    const NAMES: &'static [&'static str] =
+        &["composite", "maximum", "minimum", "average", "isosurface"];
 }
 impl Variants for CropSpace {
     const VARIANTS: &'static [Self] = &[CropSpace::Patient, CropSpace::Voxel];
@@ -703,6 +732,21 @@ mod tests {
                         normal: [0.0, 1.0, 0.0],
                         d: f64::INFINITY,
                     }],
+                    ..ok.clone()
+                },
+            ),
+            (
+                "iso",
+                RenderRequest {
+                    mode: BlendMode::Isosurface,
+                    ..ok.clone()
+                },
+            ),
+            (
+                "iso",
+                RenderRequest {
+                    mode: BlendMode::Isosurface,
+                    iso: Some(f64::NAN),
                     ..ok.clone()
                 },
             ),

@@ -131,6 +131,20 @@ try {
     if (seen.includes(d.h)) fail(`image unchanged after switching to ${mode}`);
     seen.push(d.h);
   }
+  // The isosurface, then its value moved: each a new picture.
+  await page.selectOption('#mode', 'isosurface');
+  n = await waitStill(n, 'switching to isosurface');
+  const iso = await digest();
+  const isoValue = await page.evaluate(() => window.brickcast.settings().iso);
+  console.log('isosurface at', isoValue, JSON.stringify(iso));
+  if (seen.includes(iso.h) || iso.lit < 1000) fail('no isosurface after switching to it');
+  if (await page.evaluate(() => document.querySelector('.iso').hidden)) fail('the iso value is hidden');
+  await page.fill('#iso', String(isoValue + 400));
+  await page.dispatchEvent('#iso', 'change');
+  n = await waitStill(n, 'moving the iso value');
+  const iso2 = await digest();
+  console.log('isosurface at', isoValue + 400, JSON.stringify(iso2));
+  if (iso2.h === iso.h) fail('image unchanged after moving the iso value');
   await page.selectOption('#mode', 'composite');
   n = await waitStill(n, 'switching back to composite');
   const back = await digest();

@@ -16,7 +16,7 @@ let fitZoom = 1;          // display pixels per voxel of the last frame (to star
 let presets = [];
 // The render request's settings the page edits (the server's RenderRequest field names).
 let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto',
-  mode: 'composite', window: null, jitter: 0, crop: null, clip: [] };
+  mode: 'composite', window: null, iso: null, jitter: 0, crop: null, clip: [] };
 let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24 };
 let points = [];          // editor points: {x (data units), a, r, g, b}
 let basePoints = null;    // points before the window sliders moved them
@@ -61,6 +61,8 @@ function onText(m) {
       histogram = m.histogram;
       valueRange = m.info.value_range;
       // The projections' grey window starts as the scan's whole value range.
+      // The isosurface starts at a quarter of the way up the value range (300 HU on a CT from -1000 to 3000).
+      if (settings.iso === null) $('iso').value = Math.round(valueRange[0] + 0.325 * (valueRange[1] - valueRange[0]));
       if (!settings.window) {
         $('proj-level').value = Math.round((valueRange[0] + valueRange[1]) / 2);
         $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
@@ -407,6 +409,7 @@ function syncSettingsInputs() {
   $('classification').value = settings.classification;
   $('isa').value = settings.isa;
   $('mode').value = settings.mode;
+  if (settings.iso !== null) $('iso').value = settings.iso;
   $('jitter').checked = settings.jitter !== null;
   $('crop-on').checked = settings.crop !== null;
   $('clip-on').checked = settings.clip.length > 0;
@@ -418,8 +421,9 @@ function syncSettingsInputs() {
 }
 // The projections shade and classify nothing of their own: their window replaces shading's controls.
 function showModeControls() {
-  const projection = $('mode').value !== 'composite';
+  const projection = ['maximum', 'minimum', 'average'].includes($('mode').value);
   for (const e of document.querySelectorAll('.projection')) e.hidden = !projection;
+  for (const e of document.querySelectorAll('.iso')) e.hidden = $('mode').value !== 'isosurface';
   for (const id of ['proj-level', 'proj-width']) $(id).disabled = !$('proj-grey').checked;
   for (const e of document.querySelectorAll('.crop')) e.hidden = !$('crop-on').checked;
   for (const e of document.querySelectorAll('.clip')) e.hidden = !$('clip-on').checked;
@@ -465,19 +469,20 @@ function settingsChanged() {
   const level = Number($('proj-level').value), width = Number($('proj-width').value);
   settings = { shading: $('shading').checked, gradient: $('gradient').value,
     step: Number.isFinite(step) ? step : 0.5, classification: $('classification').value, isa: $('isa').value,
-    mode: $('mode').value, jitter: $('jitter').checked ? 0 : null, crop: cropRequest(), clip: clipRequest(),
+    mode: $('mode').value, iso: Number.isFinite(Number($('iso').value)) && $('iso').value !== '' ? Number($('iso').value) : 0,
+    jitter: $('jitter').checked ? 0 : null, crop: cropRequest(), clip: clipRequest(),
     window: $('proj-grey').checked ? { level: Number.isFinite(level) ? level : 0, width: Number.isFinite(width) ? width : 1 } : null };
   showModeControls();
   // The server checks every value (RenderRequest::validate) and answers an error for one out of range.
   send({ type: 'settings', request: settings });
   requestView(false);
 }
-['shading', 'jitter', 'gradient', 'step', 'classification', 'isa', 'proj-grey', 'proj-level', 'proj-width',
+['shading', 'jitter', 'iso', 'gradient', 'step', 'classification', 'isa', 'proj-grey', 'proj-level', 'proj-width',
   'crop-on', 'crop-x0', 'crop-x1', 'crop-y0', 'crop-y1', 'crop-z0', 'crop-z1', 'clip-on', 'clip-normal', 'clip-pos']
   .forEach((id) => $(id).addEventListener('change', settingsChanged));
 // A projection chosen after compositing starts with the grey window (what a MIP is read with).
 $('mode').addEventListener('change', () => {
-  if (settings.mode === 'composite' && $('mode').value !== 'composite') $('proj-grey').checked = true;
+  if (settings.mode === 'composite' && $('mode').value !== 'composite' && $('mode').value !== 'isosurface') $('proj-grey').checked = true;
   settingsChanged();
 });
 [['ka', 'ambient'], ['kd', 'diffuse'], ['ks', 'specular'], ['shininess', 'shininess']].forEach(([id, key]) =>

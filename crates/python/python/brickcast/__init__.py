@@ -185,6 +185,7 @@ _FIELDS = (
     "classification",
     "mode",
     "window",
+    "iso",
     "crop",
     "clip",
     "skip",
@@ -429,9 +430,10 @@ def render(
     Camera: ``azimuth`` about the superior axis (90 = from the patient's left), ``elevation`` (positive looks
     down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels). ``step`` is the
     sample distance in voxels; ``gradient`` ``"neumann"``/``"central"``...; ``shade`` Blinn-Phong shading;
-    ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"`` or an intensity
+    ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"``, an intensity
     projection ``"maximum"``/``"minimum"``/``"average"``, shown in grey through ``window`` ``(level, width)``
-    (data units) or, without it, through the transfer function's colours; ``crop`` ``((x0, x1), (y0, y1),
+    (data units) or, without it, through the transfer function's colours, or ``"isosurface"`` at ``iso``
+    (data units); ``crop`` ``((x0, x1), (y0, y1),
     (z0, z1))`` in patient mm (or the request's ``{"space": "voxel", "min": .., "max": ..}``) and ``clip``, a
     list of planes ``(nx, ny, nz, d)`` keeping ``n · p >= d`` (patient mm); ``skip``
     ``"none"``/``"bricks"``/``"octree"``/``"all"``; ``gradient_cache`` ``"none"``/``"cell"``/``"brick"``;

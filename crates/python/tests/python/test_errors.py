@@ -90,6 +90,7 @@ def vol():
     (dict(blending="maximum", window=(40, 0)), "window.width"),
     (dict(window=(40,)), "window"),
     (dict(window=(math.nan, 400)), "window"),
+    (dict(blending="isosurface"), "iso"),
     (dict(crop=((0, 10), (5, 5), (0, 1))), "crop"),
     (dict(crop=(1, 2, 3)), "crop"),
     (dict(clip=[(0, 0, 0, 1)]), "clip.normal"),

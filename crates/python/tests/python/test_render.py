@@ -35,6 +35,8 @@ FRAMES = [
      ["--mode", "average", "--window", "-400,1200", "--size", "128x96"]),
     ("lidc-chest-ct-dicom/dicom", dict(tf="ct-vessels", blending="minimum", size=(120, 120), azimuth=60),
      ["--tf", "ct-vessels", "--mode", "minimum", "--size", "120x120", "--azimuth", "60"]),
+    ("lidc-chest-ct-dicom/dicom", dict(blending="isosurface", iso=300, size=(128, 128), azimuth=200),
+     ["--mode", "isosurface", "--iso", "300", "--size", "128x128", "--azimuth", "200"]),
     # Crop box and clip planes.
     ("lidc-chest-ct-dicom/dicom", dict(size=(128, 128), crop=((-176, 174), (-1000, 262.9), (-1000, 1000)),
                                        clip=[(0, 1, 0, 60)]),

@@ -1,6 +1,7 @@
 //! Stage 4 of a brick pass: every visible sample of a chunk composited front to back into its ray's colour
 //! and transmittance, until the ray is opaque enough to stop (early ray termination); or, for an intensity
-//! projection, added to its ray's maximum, minimum or sum, until nothing more can change the pixel.
+//! projection, added to its ray's maximum, minimum or sum, until nothing more can change the pixel; or, for
+//! an isosurface, the first that reaches the value made the ray's pixel.
 //!
 //! A ray's samples are in sample order in the chunk, between other rays' (stage 1 advances several rays at
 //! once); each ray's state is updated in place. A ray's dependency chain is one multiplication per sample
@@ -14,9 +15,37 @@ use crate::Counters;
 /// Composites the `buf.len` shaded samples of `buf` into `rays`; rays that become opaque are marked so, and
 /// their later samples ignored. Returns true when a ray became opaque.
 #[inline(always)]
-pub(crate) fn integrate(k: &Kernel, buf: &Samples, rays: &mut [Ray], c: &mut Counters) -> bool {
+pub(crate) fn integrate(
+    k: &Kernel,
+    buf: &Samples,
+    rays: &mut [Ray],
+    base: [i32; 3],
+    c: &mut Counters,
+) -> bool {
     let mut visible = 0u64;
     let mut any = false;
+    if let Some(iso) = k.iso {
+        // An isosurface: a ray's first sample that reaches the value is its pixel (stage 3 did not run).
+        for e in 0..buf.len {
+            let r = &mut rays[key_ray(buf.key[e])];
+            if r.opaque {
+                continue;
+            }
+            visible += 1;
+            let key = buf.key[e];
+            let cell = [key & 31, (key >> 5) & 31, (key >> 10) & 31];
+            let cell = [0, 1, 2].map(|i| base[i] + cell[i]);
+            let f = [buf.fx[e], buf.fy[e], buf.fz[e]];
+            if let Some(px) = k.iso_pixel(iso, &r.setup, cell, f, buf.val[e]) {
+                r.acc = [px[0], px[1], px[2]];
+                r.t = 1.0 - px[3];
+                r.opaque = true;
+                any = true;
+            }
+        }
+        c.samples_visible += visible;
+        return any;
+    }
     if let Some(p) = k.proj {
         // An intensity projection: each sample's value into its ray's reduction (stage 3 did not run).
         for e in 0..buf.len {

@@ -448,15 +448,15 @@ fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool
     }
     let t1 = crate::simd::cycles();
     let (cache, memo) = (&mut sc.cache, &mut sc.memo);
-    // Projections need the value alone: no colour, no gradient.
+    // Projections need the value alone; an isosurface shades its one hit per ray itself.
     match ctx.gc {
-        _ if k.proj.is_some() => {}
+        _ if k.proj.is_some() || k.iso.is_some() => {}
         GC_NONE => shade::shade::<S, GC_NONE>(s, k, bp, buf, cache, memo, c),
         GC_CELL => shade::shade::<S, GC_CELL>(s, k, bp, buf, cache, memo, c),
         _ => shade::shade::<S, GC_BRICK>(s, k, bp, buf, cache, memo, c),
     }
     let t2 = crate::simd::cycles();
-    let opaque = integrate::integrate(k, buf, &mut sc.rays, c);
+    let opaque = integrate::integrate(k, buf, &mut sc.rays, bp.base, c);
     let t3 = crate::simd::cycles();
     c.stage_cycles[1] += t1 - t0;
     c.stage_cycles[2] += t2 - t1;
