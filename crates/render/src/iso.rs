@@ -98,7 +98,8 @@ impl Kernel<'_> {
             _ => 1.0,
         };
         // t = 1 is this sample itself.
-        let hit: [i64; 3] = std::array::from_fn(|i| back[i] + (r.d_fix[i] as f64 * t).round() as i64);
+        let hit: [i64; 3] =
+            std::array::from_fn(|i| back[i] + (r.d_fix[i] as f64 * t).round() as i64);
         let (hc, hf, _) = self.value_at_fix(hit).or_else(|| self.value_at_fix(p))?;
         let rgb = match &self.shade {
             Some(sp) => {

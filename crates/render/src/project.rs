@@ -18,6 +18,9 @@ pub(crate) struct Projector {
     op: Op,
     /// Grey window, or the transfer function's colours.
     out: Output,
+    /// The grey of a ray that counted no sample: white for a minimum (every sample was white), black
+    /// otherwise — by the mode in data units, whatever `op` is in stored units.
+    empty_grey: f32,
     /// Stored value → data value: `stored · slope + intercept`.
     slope: f64,
     intercept: f64,
@@ -129,6 +132,7 @@ impl Projector {
                     range: v.value_range(),
                 },
             },
+            empty_grey: if mode == BlendMode::Minimum { 1.0 } else { 0.0 },
             slope,
             intercept,
             stop_max,
@@ -223,10 +227,9 @@ impl Projector {
             Output::Grey(w) => {
                 // No sample counted: every sample was black (maximum, average of nothing) or white (minimum).
                 let g = match value {
-                    Some(v) => w.grey(v),
-                    None if self.op == Op::Min => 1.0,
-                    None => 0.0,
-                } as f32;
+                    Some(v) => w.grey(v) as f32,
+                    None => self.empty_grey,
+                };
                 [g, g, g, 1.0]
             }
             Output::Colour { tf, range } => {
@@ -317,5 +320,36 @@ mod tests {
         let a = tf.alpha(700.0) as f32;
         assert!((px[3] - a).abs() < 1e-3 && px[3] > 0.0, "{px:?}");
         assert_eq!(p.pixel(&ProjState::EMPTY), [0.0; 4]);
+    }
+
+    /// Review of issue #14's change: with a negative rescale slope the stored-unit reduction is swapped, the
+    /// data-unit meaning is not (an empty maximum is black, an empty minimum white, the maximum the largest
+    /// data value).
+    #[test]
+    fn issue14_negative_slopes_keep_the_data_meaning() {
+        let flipped = brickcast_testing::volume_from_fn_encoded(
+            [8, 8, 8],
+            brickcast_volume::ValueEncoding {
+                slope: -1.0,
+                intercept: 1000.0,
+            },
+            |x, _, _| x * 100.0,
+        );
+        let w = Some(Window {
+            level: 500.0,
+            width: 1000.0,
+        });
+        let tf = TransferFunction::preset("ct-bone").unwrap();
+        let max = Projector::new(BlendMode::Maximum, w, &tf, &flipped);
+        let min = Projector::new(BlendMode::Minimum, w, &tf, &flipped);
+        assert_eq!(max.pixel(&ProjState::EMPTY), [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(min.pixel(&ProjState::EMPTY), [1.0; 4]);
+        // Stored 100 and 700 are data 900 and 300: the maximum is 900 (grey 0.9), the minimum 300 (0.3).
+        for (p, want) in [(&max, 0.9f32), (&min, 0.3)] {
+            let mut st = ProjState::EMPTY;
+            p.add(&mut st, 100.0);
+            p.add(&mut st, 700.0);
+            assert!((p.pixel(&st)[0] - want).abs() < 1e-6, "{:?}", p.pixel(&st));
+        }
     }
 }

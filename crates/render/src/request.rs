@@ -479,7 +479,9 @@ impl RenderRequest {
                 crate::project::projection_tf(self.mode, self.window, &tf),
                 ClassifyMode::Post,
             ),
-            (BlendMode::Isosurface, Some(iso)) => (crate::iso::iso_tf(iso, &tf), ClassifyMode::Post),
+            (BlendMode::Isosurface, Some(iso)) => {
+                (crate::iso::iso_tf(iso, &tf), ClassifyMode::Post)
+            }
             _ => (tf, self.classification),
         })
     }

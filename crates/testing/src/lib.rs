@@ -53,6 +53,15 @@ pub fn data_path(rel: &str) -> Option<PathBuf> {
 
 /// A volume whose stored value at voxel `(x, y, z)` is `f(x, y, z)` (rounded, clamped to u16).
 pub fn volume_from_fn(dims: [usize; 3], f: impl Fn(f64, f64, f64) -> f64 + Sync) -> Volume {
+    volume_from_fn_encoded(dims, ValueEncoding::identity(), f)
+}
+
+/// [`volume_from_fn`] with stored values `f` read through `encoding` (data = stored · slope + intercept).
+pub fn volume_from_fn_encoded(
+    dims: [usize; 3],
+    encoding: ValueEncoding,
+    f: impl Fn(f64, f64, f64) -> f64 + Sync,
+) -> Volume {
     let mut b = BrickedVolumeBuilder::new(dims, u64::MAX).expect("test dims");
     b.fill_slices::<(), _>(|w| {
         for y in 0..dims[1] {
@@ -65,13 +74,7 @@ pub fn volume_from_fn(dims: [usize; 3], f: impl Fn(f64, f64, f64) -> f64 + Sync)
         Ok(())
     })
     .expect("infallible");
-    Volume::new(
-        b.finish(),
-        [1.0; 3],
-        Mat4::identity(),
-        ValueEncoding::identity(),
-    )
-    .expect("valid test volume")
+    Volume::new(b.finish(), [1.0; 3], Mat4::identity(), encoding).expect("valid test volume")
 }
 
 /// A reproducible uniform random source for tests: xorshift64 from `seed` (non-zero), values in `[0, 1)`.

@@ -61,18 +61,17 @@ function onText(m) {
       histogram = m.histogram;
       valueRange = m.info.value_range;
       // The projections' grey window starts as the scan's whole value range.
-      // The isosurface starts at a quarter of the way up the value range (300 HU on a CT from -1000 to 3000).
-      if (settings.iso === null) $('iso').value = Math.round(valueRange[0] + 0.325 * (valueRange[1] - valueRange[0]));
-      if (!settings.window) {
-        $('proj-level').value = Math.round((valueRange[0] + valueRange[1]) / 2);
-        $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
-      }
+      // Each scan starts with its own iso value (a third of the way up its value range: 300 HU on a CT from
+      // -1000 to 3000) and a grey window over its whole range.
+      $('iso').value = Math.round(valueRange[0] + 0.325 * (valueRange[1] - valueRange[0]));
+      $('proj-level').value = Math.round((valueRange[0] + valueRange[1]) / 2);
+      $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
       showInfo(m.info);
       $('load-progress').hidden = true;
       setTf(m.tf);
       resetView();
-      // A crop box and clip plane are fractions of the scan: the new scan's.
-      if ($('crop-on').checked || $('clip-on').checked) settingsChanged();
+      // The iso value, window, crop box and clip plane are the new scan's (fractions of it, or its defaults).
+      if ($('crop-on').checked || $('clip-on').checked || $('mode').value !== 'composite') settingsChanged();
       break;
     case 'listing': showListing(m); break;
     case 'progress': {
@@ -442,8 +441,8 @@ function cropRequest() {
   });
   return { space: 'voxel', min, max };
 }
-// The clip plane: a normal (a patient axis, or the current view direction) and a position between the
-// volume's extremes along it; [] when off.
+// The clip plane: a normal (a patient axis, or the view direction when the plane was set: it stays in the
+// patient while the view turns) and a position between the volume's extremes along it; [] when off.
 function clipRequest() {
   if (!$('clip-on').checked || !stats.volume) return [];
   let n;
