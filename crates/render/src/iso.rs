@@ -24,12 +24,14 @@ pub(crate) struct IsoSurface {
 }
 
 /// The transfer function whose opacity makes the samples at or above `iso` (data units) visible: a step
-/// from 0 to 1 at the value, colours from `tf`.
+/// from 0 to 1 ending at the value (a TF's first point holds to its left, so the step starts a hair below:
+/// the value itself is opaque), colours from `tf`.
 pub(crate) fn iso_tf(iso: f64, tf: &TransferFunction) -> TransferFunction {
+    let below = iso - (iso.abs() * 1e-9).max(1e-9);
     TransferFunction {
         name: format!("isosurface {iso}"),
         units: Units::Data,
-        opacity: vec![[iso, 0.0], [iso, 1.0]],
+        opacity: vec![[below, 0.0], [iso, 1.0]],
         color: vec![[iso, 1.0, 1.0, 1.0]],
         shading: tf.shading,
     }
@@ -123,6 +125,8 @@ mod tests {
         t.validate().unwrap();
         assert_eq!(t.alpha(299.99), 0.0);
         assert_eq!(t.alpha(300.0), 1.0);
+        let t0 = iso_tf(0.0, &tf);
+        assert!(t0.alpha(-1e-6) == 0.0 && t0.alpha(0.0) == 1.0);
         assert_eq!(t.alpha(3000.0), 1.0);
     }
 }
