@@ -7,7 +7,7 @@ use crate::input::InputArgs;
 use crate::ViewArgs;
 use anyhow::Result;
 use brickcast_render::{
-    BlendMode, Camera, Counters, GradientCache, Isa, RenderRequest, Renderer, Skip,
+    BlendMode, Camera, Counters, GradientCache, Isa, Projection, RenderRequest, Renderer, Skip,
     TransferFunction, Zoom,
 };
 use serde::Serialize;
@@ -105,7 +105,19 @@ struct Out {
     skip: SkipOut,
     gradient_cache: Vec<CacheRow>,
     threads: ThreadsOut,
+    projection: ProjectionOut,
     counters: Counters,
+}
+
+/// Perspective against orthographic frames of the same size and views, alternately; the perspective camera
+/// orbits at the distance where a pixel at the volume's centre covers what the orthographic one's does.
+#[derive(Serialize)]
+struct ProjectionOut {
+    orthographic_s: f64,
+    perspective_s: f64,
+    /// Vertical field of view, degrees.
+    fov: f64,
+    perspective_over_orthographic: f64,
 }
 
 #[derive(Serialize)]
@@ -226,7 +238,10 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
     }
     let classify_s = median(&mut ct);
     let (w, h) = (base.width, base.height);
-    let cam = |i: usize| Camera::default().with_azimuth(i as f64 * 360.0 / frames as f64 + 10.0);
+    let cam = |i: usize| {
+        base.camera
+            .with_azimuth(i as f64 * 360.0 / frames as f64 + 10.0)
+    };
     let frame_s = |req: &RenderRequest| -> Result<(f64, Counters)> {
         let f = r.render(req)?;
         Ok((f.counters.render_s + f.counters.prerender_s, f.counters))
@@ -352,6 +367,31 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
         one_s / all_s
     ));
 
+    // Perspective against orthographic, alternately, at the zoom the orthographic frame fits with.
+    let (mut ortho_t, mut persp_t) = (Vec::new(), Vec::new());
+    for i in 0..frames {
+        let view = cam(i);
+        let ortho = base.clone().with_camera(Camera {
+            projection: Projection::Orthographic,
+            eye: None,
+            ..view
+        });
+        let zoom = r.render(&ortho)?.zoom;
+        let persp = base.clone().with_camera(Camera {
+            projection: Projection::Perspective,
+            zoom: Zoom::Factor(zoom),
+            ..view
+        });
+        r.render(&persp)?;
+        ortho_t.push(frame_s(&ortho)?.0);
+        persp_t.push(frame_s(&persp)?.0);
+    }
+    let (orthographic_s, perspective_s) = (median(&mut ortho_t), median(&mut persp_t));
+    log(format!(
+        "projection: orthographic {orthographic_s:.3} s, perspective {perspective_s:.3} s ({:.2}x)",
+        perspective_s / orthographic_s
+    ));
+
     // Figure 8: gradient caching over steps and zooms.
     let steps: &[f32] = if a.quick {
         &[1.0, 0.5]
@@ -461,6 +501,12 @@ pub(crate) fn run(a: BenchArgs) -> Result<()> {
             all_s,
             count,
             speedup: one_s / all_s,
+        },
+        projection: ProjectionOut {
+            orthographic_s,
+            perspective_s,
+            fov: base.camera.fov,
+            perspective_over_orthographic: perspective_s / orthographic_s,
         },
         counters,
     };
@@ -576,6 +622,14 @@ fn print_tables(o: &Out) {
         o.threads.count,
         o.threads.all_s,
         o.threads.speedup
+    );
+    outln!();
+    outln!(
+        "Projection (same size, the orthographic frame's zoom at the centre, fov {}°): orthographic {:.3} s, perspective {:.3} s: {:.2}x",
+        o.projection.fov,
+        o.projection.orthographic_s,
+        o.projection.perspective_s,
+        o.projection.perspective_over_orthographic
     );
     outln!();
     outln!(

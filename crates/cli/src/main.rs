@@ -19,7 +19,7 @@ mod input;
 use anyhow::{Context, Result};
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, GradientFilter, Isa,
+    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, GradientFilter, Isa, Projection,
     RenderRequest, Renderer, Skip, TfSpec, TransferFunction, Variants, Window, Zoom,
 };
 use clap::builder::TypedValueParser;
@@ -148,6 +148,18 @@ pub(crate) struct ViewArgs {
     /// No jitter: every ray's first sample at its entry into the volume.
     #[arg(long)]
     pub no_jitter: bool,
+    /// Camera projection: parallel rays (orthographic), or rays from one eye (perspective; see `--fov`,
+    /// `--eye`).
+    #[arg(long, default_value = "orthographic", value_parser = variant::<Projection>())]
+    pub projection: Projection,
+    /// Vertical field of view of the perspective projection, degrees.
+    #[arg(long, default_value_t = brickcast_render::camera::DEFAULT_FOV, value_name = "DEG")]
+    pub fov: f64,
+    /// The perspective projection's eye X,Y,Z in patient coordinates (LPS, mm), inside the volume too (a
+    /// fly-through: rays start at the eye); the view direction is `--azimuth`/`--elevation`. Without it the
+    /// camera orbits the volume's centre at the distance `--zoom` gives.
+    #[arg(long, value_parser = parse_eye, allow_hyphen_values = true, value_name = "X,Y,Z")]
+    pub eye: Option<[f64; 3]>,
     /// Instruction set of the render core (a set the CPU lacks is an error).
     #[arg(long, default_value = "auto", value_parser = variant::<Isa>())]
     pub isa: Isa,
@@ -241,6 +253,15 @@ fn parse_clip(s: &str) -> Result<ClipPlane, String> {
     })
 }
 
+fn parse_eye(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<&str> = s.split(',').collect();
+    if v.len() != 3 {
+        return Err(format!("`{s}` is not X,Y,Z"));
+    }
+    let n = |i: usize| parse_number(v[i], "mm");
+    Ok([n(0)?, n(1)?, n(2)?])
+}
+
 fn parse_window(s: &str) -> Result<Window, String> {
     let (l, w) = s
         .split_once(',')
@@ -308,6 +329,12 @@ impl ViewArgs {
             clip: self.clip.clone(),
             isa: self.isa,
             threads: self.threads,
+            camera: Camera {
+                projection: self.projection,
+                fov: self.fov,
+                eye: self.eye,
+                ..Camera::default()
+            },
             ..Default::default()
         };
         req.validate()?;
@@ -316,19 +343,20 @@ impl ViewArgs {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
+    let base = a.view.request()?;
     let mut req = RenderRequest {
         camera: Camera {
             azimuth: a.azimuth,
             elevation: a.elevation,
             roll: a.roll,
             zoom: a.zoom,
-            ..Camera::default()
+            ..base.camera
         },
         skip: a.skip,
         gradient_cache: a.gradient_cache,
         ert: a.ert,
         reference: a.reference,
-        ..a.view.request()?
+        ..base
     };
     req.validate()?;
     // Refused before the scan is loaded: an output name whose extension names no image format we write.
@@ -520,6 +548,9 @@ fn main() -> ExitCode {
                 iso: None,
                 crop: None,
                 clip: Vec::new(),
+                projection: Projection::Orthographic,
+                fov: brickcast_render::camera::DEFAULT_FOV,
+                eye: None,
                 isa: Isa::Auto,
                 threads: None,
             };

@@ -140,7 +140,7 @@ pub(crate) struct RaySetup {
 
 impl Kernel<'_> {
     /// Intersects the ray from `origin` along the unit vector `dir` (voxel space) with the sampled box
-    /// `[0, n−1]³`, for jitter `j`; `None` when it misses.
+    /// `[0, n−1]³` (from the origin on: `t ≥ 0`), for jitter `j`; `None` when it misses.
     pub fn setup(&self, origin: [f64; 3], dir: [f64; 3], j: f32) -> Option<RaySetup> {
         let o = origin.map(|v| v as f32);
         let dir = dir.map(|v| v as f32);
@@ -159,6 +159,9 @@ impl Kernel<'_> {
             t_in = t_in.max(a.min(b));
             t_out = t_out.min(a.max(b));
         }
+        // Rays start at their origin: a perspective eye inside the volume samples from the eye on (every
+        // orthographic origin lies in front of the volume, where this changes nothing).
+        t_in = t_in.max(0.0);
         if let Some(c) = self.clip {
             // The ray enters at the clipped surface: its lattice starts there.
             if !c.clip(o, dir, &mut t_in, &mut t_out) {

@@ -190,6 +190,9 @@ pub struct Frame {
     pub counters: Counters,
     /// The zoom factor in effect (pixels per voxel of the smallest spacing).
     pub zoom: f64,
+    /// The perspective camera's eye, patient coordinates (mm): where an orbiting camera stood, for a
+    /// fly-through to start from.
+    pub eye: Option<[f64; 3]>,
     /// The instruction set the frame ran on (`scalar` for the reference renderer).
     pub isa: Isa,
     /// What preparing it classified or built.
@@ -483,6 +486,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             },
             counters,
             zoom: camera.zoom(),
+            eye: camera.eye(),
             isa,
             prepare: PrepareReport {
                 classified: class_report,

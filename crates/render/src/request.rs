@@ -37,6 +37,12 @@ pub const MAX_ZOOM: f64 = 1000.0;
 pub const MAX_ANGLE: f64 = 1e6;
 /// Largest magnitude of a pan, pixels.
 pub const MAX_PAN: f64 = 1e7;
+/// Narrowest field of view of the perspective camera, degrees.
+pub const MIN_FOV: f64 = 1.0;
+/// Widest field of view of the perspective camera, degrees (an endoscope's is about 120°).
+pub const MAX_FOV: f64 = 160.0;
+/// Largest eye coordinate, mm (ten metres: beyond any scanner's field).
+pub const MAX_EYE: f64 = 1e4;
 /// Largest thread count.
 pub const MAX_THREADS: usize = 1024;
 /// Tile edges accepted, pixels (a tile's rays are numbered in 14 bits of the render core's sample keys).
@@ -561,8 +567,11 @@ impl Variants for ClassifyMode {
     const NAMES: &'static [&'static str] = &["post", "pre"];
 }
 impl Variants for crate::camera::Projection {
-    const VARIANTS: &'static [Self] = &[crate::camera::Projection::Orthographic];
-    const NAMES: &'static [&'static str] = &["orthographic"];
+    const VARIANTS: &'static [Self] = &[
+        crate::camera::Projection::Orthographic,
+        crate::camera::Projection::Perspective,
+    ];
+    const NAMES: &'static [&'static str] = &["orthographic", "perspective"];
 }
 
 #[cfg(test)]

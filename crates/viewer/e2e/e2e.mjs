@@ -194,6 +194,38 @@ try {
   const unclipped = await change('clip plane off', () => page.uncheck('#clip-on'));
   if (unclipped.h !== back.h) fail('the image does not come back with the clip plane off');
 
+  // Perspective and fly-through (issue #14): the projection switch, fly keys, looking around, the field of view.
+  const ortho = unclipped;
+  const persp = await change('perspective', () => page.selectOption('#projection', 'perspective'));
+  if (persp.h === ortho.h || persp.lit < 1000) fail('no perspective picture after switching to it');
+  if (await page.evaluate(() => document.querySelector('.perspective').hidden)) fail('the field of view is hidden');
+  const orbitEye = await page.evaluate(() => window.brickcast.last.eye);
+  if (!orbitEye) fail('the perspective frame reports no eye');
+  await page.locator('#view').focus().catch(() => {});
+  const flown = await change('flying forward (W ×6)', async () => {
+    for (let i = 0; i < 6; i++) { await page.keyboard.press('w'); await page.waitForTimeout(20); }
+  });
+  const flyCam = await page.evaluate(() => window.brickcast.camera());
+  console.log('eye after flying', JSON.stringify(flyCam.eye), 'from', JSON.stringify(orbitEye));
+  if (!flyCam.eye || flown.h === persp.h) fail('the fly keys did not move the eye');
+  const strafed = await change('strafing (D ×3)', async () => {
+    for (let i = 0; i < 3; i++) { await page.keyboard.press('d'); await page.waitForTimeout(20); }
+  });
+  if (strafed.h === flown.h) fail('strafing changed nothing');
+  const strafeEye = JSON.stringify((await page.evaluate(() => window.brickcast.camera())).eye);
+  const looked = await change('looking left', async () => {
+    await page.mouse.move(cx, cy); await page.mouse.down();
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(cx - 20 * i, cy); await page.waitForTimeout(30); }
+    await page.mouse.up();
+  });
+  const lookCam = await page.evaluate(() => window.brickcast.camera());
+  if (looked.h === strafed.h) fail('looking around changed nothing');
+  if (JSON.stringify(lookCam.eye) !== strafeEye) fail('looking around moved the eye');
+  const wide = await change('field of view 80°', async () => { await page.fill('#fov', '80'); await page.dispatchEvent('#fov', 'change'); });
+  if (wide.h === looked.h) fail('the field of view changed nothing');
+  const orthoAgain = await change('orthographic again', () => page.selectOption('#projection', 'orthographic'));
+  if (orthoAgain.h === wide.h || (await page.evaluate(() => window.brickcast.camera().eye)) !== null) fail('orthographic again kept the eye');
+
   // Double-click resets to the anterior view.
   await page.mouse.dblclick(cx, cy);
   n = await waitStill(n, 'double-click reset');

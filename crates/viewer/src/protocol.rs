@@ -299,6 +299,9 @@ pub struct FrameHeader {
     pub step: f32,
     /// Display pixels per voxel (the zoom `fit` resolved to, for the page's wheel zoom).
     pub zoom: f64,
+    /// The perspective camera's eye, patient mm (where a fly-through starts from an orbit).
+    #[serde(default)]
+    pub eye: Option<[f64; 3]>,
     /// Milliseconds of rendering (pre-rendering included).
     pub render_ms: f64,
     /// Milliseconds of encoding.
@@ -403,6 +406,7 @@ mod tests {
             interactive: false,
             step: 0.5,
             zoom: 1.0,
+            eye: Some([1.0, 2.0, 3.0]),
             render_ms: 1.0,
             encode_ms: 2.0,
             isa: "scalar".into(),

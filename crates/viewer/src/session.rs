@@ -301,6 +301,7 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
         interactive: v.interactive,
         step,
         zoom: frame.zoom * v.width as f64 / w as f64,
+        eye: frame.eye,
         render_ms: render_s * 1e3,
         encode_ms: te.elapsed().as_secs_f64() * 1e3,
         isa: frame.isa.name().into(),

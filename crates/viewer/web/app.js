@@ -11,7 +11,8 @@ const tfCtx = tfCanvas.getContext('2d');
 const stats = { frames: 0, last: null, lastAt: 0, connected: false, volume: null, errors: [] };
 window.brickcast = stats;
 
-const cam = { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0] };
+// `eye` (patient mm) is the perspective camera's fly-through eye; null orbits the volume's centre.
+const cam = { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0], projection: 'orthographic', fov: 30, eye: null };
 let fitZoom = 1;          // display pixels per voxel of the last frame (to start wheel zoom from `fit`)
 let presets = [];
 // The render request's settings the page edits (the server's RenderRequest field names).
@@ -150,14 +151,62 @@ function flushView() {
   const id = nextId++;
   sentAt.set(id, performance.now());
   const camera = { azimuth: cam.azimuth, elevation: cam.elevation, roll: cam.roll,
-    zoom: cam.zoom === null ? 'fit' : cam.zoom, pan: cam.pan };
+    zoom: cam.zoom === null ? 'fit' : cam.zoom, pan: cam.pan, projection: cam.projection, fov: cam.fov,
+    eye: cam.projection === 'perspective' ? cam.eye : null };
   send({ type: 'view', id, camera, width: view.width, height: view.height, interactive });
 }
 
 function resetView() {
-  Object.assign(cam, { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0] });
+  Object.assign(cam, { azimuth: 0, elevation: 0, roll: 0, zoom: null, pan: [0, 0], eye: null });
   requestView(false);
 }
+
+// The camera's view direction, right and up in patient space (Camera::basis; roll left out: the page has none).
+function viewBasis() {
+  const az = cam.azimuth * Math.PI / 180, el = cam.elevation * Math.PI / 180;
+  const d = [-Math.sin(az) * Math.cos(el), Math.cos(az) * Math.cos(el), -Math.sin(el)];
+  const up = [-Math.sin(az) * Math.sin(el), Math.cos(az) * Math.sin(el), Math.cos(el)];
+  const right = [d[1] * up[2] - d[2] * up[1], d[2] * up[0] - d[0] * up[2], d[0] * up[1] - d[1] * up[0]];
+  return { d, right, up };
+}
+// A fly step: a hundredth of the volume's diagonal (about 5 mm on a chest CT), mm.
+function flyStep() {
+  const v = stats.volume;
+  if (!v) return 1;
+  return 0.01 * Math.hypot(...v.dims.map((n, i) => n * v.spacing[i]));
+}
+// Moves the perspective eye by `f` steps forward, `r` right and `u` up; the first move starts from where the
+// orbiting camera stood (the last frame's eye).
+function fly(f, r, u) {
+  if (cam.projection !== 'perspective') return false;
+  if (cam.eye === null) {
+    if (!stats.last || !stats.last.eye) return false;
+    cam.eye = stats.last.eye.slice();
+  }
+  const b = viewBasis(), s = flyStep();
+  cam.eye = cam.eye.map((e, i) => e + s * (f * b.d[i] + r * b.right[i] + u * b.up[i]));
+  requestView(true);
+  return true;
+}
+const FLY_KEYS = { w: [1, 0, 0], s: [-1, 0, 0], a: [0, -1, 0], d: [0, 1, 0], r: [0, 0, 1], f: [0, 0, -1],
+  ArrowUp: [1, 0, 0], ArrowDown: [-1, 0, 0], ArrowLeft: [0, -1, 0], ArrowRight: [0, 1, 0] };
+window.addEventListener('keydown', (e) => {
+  if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement || e.ctrlKey || e.metaKey) return;
+  const k = FLY_KEYS[e.key.length === 1 ? e.key.toLowerCase() : e.key];
+  if (!k) return;
+  const m = e.shiftKey ? 5 : 1;
+  if (fly(k[0] * m, k[1] * m, k[2] * m)) e.preventDefault();
+});
+function cameraChanged() {
+  cam.projection = $('projection').value;
+  const fov = Number($('fov').value);
+  if (Number.isFinite(fov)) cam.fov = Math.max(1, Math.min(160, fov));
+  if (cam.projection !== 'perspective') cam.eye = null;
+  for (const e of document.querySelectorAll('.perspective')) e.hidden = cam.projection !== 'perspective';
+  requestView(false);
+}
+$('projection').addEventListener('change', cameraChanged);
+$('fov').addEventListener('change', cameraChanged);
 
 let drag = null;
 view.addEventListener('contextmenu', (e) => e.preventDefault());
@@ -171,6 +220,10 @@ view.addEventListener('pointermove', (e) => {
   drag.x = e.clientX; drag.y = e.clientY;
   if (drag.pan) {
     cam.pan = [cam.pan[0] + dx, cam.pan[1] + dy];
+  } else if (cam.eye !== null) {
+    // Flying: the eye stays, the view turns (drag right looks right, drag down looks down).
+    cam.azimuth = (cam.azimuth - dx * 0.2) % 360;
+    cam.elevation = Math.max(-90, Math.min(90, cam.elevation + dy * 0.2));
   } else {
     cam.azimuth = (cam.azimuth - dx * 0.4) % 360;
     cam.elevation = Math.max(-90, Math.min(90, cam.elevation - dy * 0.4));
@@ -182,6 +235,8 @@ view.addEventListener('pointerup', endDrag);
 view.addEventListener('pointercancel', endDrag);
 view.addEventListener('wheel', (e) => {
   e.preventDefault();
+  // Flying, the wheel moves the eye forward and back.
+  if (cam.eye !== null && fly(-e.deltaY / 100, 0, 0)) return;
   const z = cam.zoom ?? fitZoom;
   cam.zoom = Math.max(0.01, Math.min(1000, z * Math.pow(1.0015, -e.deltaY)));
   requestView(true);
@@ -447,9 +502,8 @@ function clipRequest() {
   if (!$('clip-on').checked || !stats.volume) return [];
   let n;
   if ($('clip-normal').value === 'view') {
-    const az = cam.azimuth * Math.PI / 180, el = cam.elevation * Math.PI / 180;
-    // The camera's view direction (Camera::basis): what lies beyond the plane, seen from here, is kept.
-    n = [-Math.sin(az) * Math.cos(el), Math.cos(az) * Math.cos(el), -Math.sin(el)];
+    // The camera's view direction: what lies beyond the plane, seen from here, is kept.
+    n = viewBasis().d;
   } else {
     n = $('clip-normal').value.split(',').map(Number);
   }
@@ -524,6 +578,7 @@ function openScan(path) {
 
 // For tests: nothing requested or in flight, and the opacity points in page coordinates.
 stats.settings = () => settings;
+stats.camera = () => ({ ...cam });
 stats.idle = () => sentAt.size === 0 && wantInteractive === null && !drag && tfDrag < 0;
 stats.tfPoints = () => {
   const r = tfCanvas.getBoundingClientRect();

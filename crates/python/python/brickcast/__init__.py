@@ -177,7 +177,7 @@ class Image(np.ndarray):
 
 
 # Keyword arguments that are fields of the camera, of the request, or PyVista's names for them.
-_CAMERA = ("projection", "azimuth", "elevation", "roll", "zoom", "pan")
+_CAMERA = ("projection", "azimuth", "elevation", "roll", "zoom", "pan", "fov", "eye")
 _FIELDS = (
     "step",
     "gradient",
@@ -428,7 +428,10 @@ def render(
     ``tf``: a preset name (``brickcast.presets()``), a transfer function JSON file, a dict of that JSON or a
     ``TransferFunction``; default ``ct-bone``. ``size`` is ``(width, height)`` pixels (default 512 x 512).
     Camera: ``azimuth`` about the superior axis (90 = from the patient's left), ``elevation`` (positive looks
-    down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels). ``step`` is the
+    down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels);
+    ``projection="perspective"`` casts rays from one eye with a vertical field of view ``fov`` (degrees,
+    default 30): orbiting the volume's centre, or from ``eye=(x, y, z)`` (patient mm, inside the volume too: a
+    fly-through), looking along ``azimuth``/``elevation``. ``step`` is the
     sample distance in voxels; ``gradient`` ``"neumann"``/``"central"``...; ``shade`` Blinn-Phong shading;
     ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"``, an intensity
     projection ``"maximum"``/``"minimum"``/``"average"``, shown in grey through ``window`` ``(level, width)``

@@ -44,6 +44,13 @@ FRAMES = [
     ("lidc-chest-ct-dicom/dicom", dict(size=(96, 96), crop={"space": "voxel", "min": [0, 0, 0], "max": [511, 412, 274]},
                                        clip=[{"normal": [1, 0, 0.5], "d": -40}], azimuth=30),
      ["--size", "96x96", "--crop", "vox:0:511,0:412,0:274", "--clip=1,0,0.5,-40", "--azimuth", "30"]),
+    # Perspective: orbiting, and from inside the trachea.
+    ("lidc-chest-ct-dicom/dicom", dict(projection="perspective", fov=40, size=(128, 112), azimuth=35, elevation=15),
+     ["--projection", "perspective", "--fov", "40", "--size", "128x112", "--azimuth", "35", "--elevation", "15"]),
+    ("lidc-chest-ct-dicom/dicom", dict(projection="perspective", fov=90, eye=(-13.5, 122, -417.8), azimuth=9.5,
+                                       elevation=52, blending="isosurface", iso=-500, size=(96, 96)),
+     ["--projection", "perspective", "--fov", "90", "--eye=-13.5,122,-417.8", "--azimuth", "9.5", "--elevation",
+      "52", "--mode", "isosurface", "--iso", "-500", "--size", "96x96"]),
 ]
 
 _vols = {}

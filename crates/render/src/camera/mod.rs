@@ -8,13 +8,15 @@
 //! image about the view direction. All angles in degrees.
 //!
 //! Ray generation, brick ordering and node projection ask a [`CameraModel`] for what they need, so that a new
-//! projection is a new module implementing it ([`Orthographic`] is the first).
+//! projection is a new module implementing it: [`Orthographic`] (the paper's) and [`Perspective`].
 
 mod orthographic;
+mod perspective;
 
 pub use orthographic::Orthographic;
+pub use perspective::Perspective;
 
-use crate::request::{RequestError, MAX_ANGLE, MAX_PAN, MAX_ZOOM};
+use crate::request::{RequestError, MAX_ANGLE, MAX_EYE, MAX_FOV, MAX_PAN, MAX_ZOOM, MIN_FOV};
 use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::Classification;
 use brickcast_volume::Volume;
@@ -27,6 +29,8 @@ pub enum Projection {
     /// Parallel rays (the paper's; its octree projection uses translated templates).
     #[default]
     Orthographic,
+    /// Rays from one eye (`fov`, `eye`), which may lie inside the volume: an endoscopic fly-through.
+    Perspective,
 }
 
 /// Zoom as the paper's zoom factor: pixels per voxel (of the smallest spacing), or fit the volume.
@@ -94,7 +98,15 @@ pub struct Camera {
     pub zoom: Zoom,
     /// Pan of the image, pixels (x right, y down).
     pub pan: [f64; 2],
+    /// Vertical field of view of the perspective projection, degrees.
+    pub fov: f64,
+    /// The perspective projection's eye, patient coordinates (mm); `None` orbits the volume's centre at the
+    /// distance the zoom gives. Anywhere, inside the volume too: rays start at the eye.
+    pub eye: Option<[f64; 3]>,
 }
+
+/// The field of view a perspective camera has unless told, degrees (VTK's default view angle).
+pub const DEFAULT_FOV: f64 = 30.0;
 
 impl Default for Camera {
     fn default() -> Self {
@@ -105,6 +117,8 @@ impl Default for Camera {
             roll: 0.0,
             zoom: Zoom::Fit,
             pan: [0.0; 2],
+            fov: DEFAULT_FOV,
+            eye: None,
         }
     }
 }
@@ -160,6 +174,25 @@ impl Camera {
                 return Err(bad("pan", p, &format!("finite, at most {MAX_PAN} pixels")));
             }
         }
+        if !(self.fov.is_finite() && (MIN_FOV..=MAX_FOV).contains(&self.fov)) {
+            return Err(bad(
+                "fov",
+                self.fov,
+                &format!("[{MIN_FOV}, {MAX_FOV}] degrees"),
+            ));
+        }
+        if let Some(eye) = self.eye {
+            if self.projection != Projection::Perspective {
+                return Err(RequestError::OutOfRange {
+                    field: "eye",
+                    value: format!("{eye:?}"),
+                    expected: "no eye: only the perspective projection has one".into(),
+                });
+            }
+            if let Some(&e) = eye.iter().find(|e| !(e.is_finite() && e.abs() <= MAX_EYE)) {
+                return Err(bad("eye", e, &format!("finite, at most {MAX_EYE} mm")));
+            }
+        }
         Ok(())
     }
 
@@ -194,6 +227,7 @@ impl Camera {
             Projection::Orthographic => {
                 Ok(Box::new(Orthographic::new(self, volume, width, height)?))
             }
+            Projection::Perspective => Ok(Box::new(Perspective::new(self, volume, width, height)?)),
         }
     }
 }
@@ -224,12 +258,33 @@ pub trait CameraModel: Send + Sync {
     ) -> ZBuffer;
     /// Unit direction towards the headlight (the viewer), patient space.
     fn light(&self) -> [f64; 3];
-    /// The zoom factor in effect: pixels per voxel of the smallest spacing.
+    /// The zoom factor in effect: pixels per voxel of the smallest spacing (at the volume's centre).
     fn zoom(&self) -> f64;
+    /// Where the rays start, patient coordinates (mm), when they share one point.
+    fn eye(&self) -> Option<[f64; 3]> {
+        None
+    }
+}
+
+/// The eight corners of `volume`'s sampled box `[0, n−1]³`, patient coordinates (mm).
+pub(crate) fn box_corners(volume: &Volume) -> [[f64; 3]; 8] {
+    let (wfv, dims) = (volume.world_from_voxel(), volume.dims());
+    std::array::from_fn(|c| {
+        wfv.transform_point([0, 1, 2].map(|i| {
+            if (c >> i) & 1 == 1 {
+                (dims[i] as f64 - 1.0).max(0.0)
+            } else {
+                0.0
+            }
+        }))
+    })
 }
 
 pub(crate) fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 pub(crate) fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
     [a[0] * s, a[1] * s, a[2] * s]
@@ -263,6 +318,41 @@ mod tests {
         let (d, _, up) = Camera::default().with_elevation(90.0).basis();
         assert_eq!(d.map(|v| v.round()), [0.0, 0.0, -1.0]); // from above
         assert_eq!(up.map(|v| v.round()), [0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn perspective_fields_are_checked() {
+        let p = Camera {
+            projection: Projection::Perspective,
+            eye: Some([1.0, -2.0, 3.0]),
+            ..Camera::default()
+        };
+        assert!(p.validate().is_ok());
+        for bad in [
+            Camera { fov: 0.5, ..p },
+            Camera { fov: 170.0, ..p },
+            Camera { fov: f64::NAN, ..p },
+            Camera {
+                eye: Some([0.0, f64::INFINITY, 0.0]),
+                ..p
+            },
+            Camera {
+                eye: Some([2e4, 0.0, 0.0]),
+                ..p
+            },
+            // An eye only means something to the perspective projection.
+            Camera {
+                projection: Projection::Orthographic,
+                ..p
+            },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(serde_json::from_str::<Camera>(&json).unwrap(), p);
+        let c: Camera =
+            serde_json::from_str(r#"{"projection":"perspective","fov":60,"eye":[0,1,2]}"#).unwrap();
+        assert_eq!((c.fov, c.eye), (60.0, Some([0.0, 1.0, 2.0])));
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The orthographic camera: parallel rays, the octant brick orders and the paper's template projection.
 
-use super::{add, dot, norm, scale, Camera, CameraModel, Zoom};
+use super::{add, box_corners, dot, norm, scale, Camera, CameraModel, Zoom};
 use crate::request::RequestError;
 use brickcast_accel::projection::{self, Projection, Rect, Templates, ZBuffer};
 use brickcast_accel::{order, Classification};
@@ -51,14 +51,7 @@ impl Orthographic {
             .fold(f64::INFINITY, f64::min);
         // Extent of the sampled box [0, n-1]^3 about its centre, across and along the view.
         let (mut ext_r, mut ext_u, mut radius) = (0.0f64, 0.0f64, 0.0f64);
-        for c in 0..8 {
-            let p = wfv.transform_point([0, 1, 2].map(|i| {
-                if (c >> i) & 1 == 1 {
-                    (dims[i] as f64 - 1.0).max(0.0)
-                } else {
-                    0.0
-                }
-            }));
+        for p in box_corners(volume) {
             let q = add(p, scale(centre, -1.0));
             ext_r = ext_r.max(dot(q, right).abs());
             ext_u = ext_u.max(dot(q, up).abs());
