@@ -148,6 +148,15 @@ pub(crate) struct ViewArgs {
     /// No jitter: every ray's first sample at its entry into the volume.
     #[arg(long)]
     pub no_jitter: bool,
+    /// Gradient-magnitude opacity G:F,G:F,… (gradient magnitude in data units per mm, factor 0..1 multiplying
+    /// the opacity; VTK's gradient opacity), replacing the transfer function's: e.g. `0:0,60:1` keeps the
+    /// boundaries between tissues and clears their homogeneous insides. `none` removes it.
+    #[arg(long, value_parser = parse_gradient_opacity, value_name = "G:F,…")]
+    pub gradient_opacity: Option<GradientPoints>,
+    /// Gradient magnitude (data units per mm) below which shading fades to unshaded, so that noise in flat
+    /// regions does not speckle (replaces the transfer function's `shading.min_gradient`).
+    #[arg(long, value_name = "G")]
+    pub min_gradient: Option<f32>,
     /// Camera projection: parallel rays (orthographic), or rays from one eye (perspective; see `--fov`,
     /// `--eye`).
     #[arg(long, default_value = "orthographic", value_parser = variant::<Projection>())]
@@ -253,6 +262,28 @@ fn parse_clip(s: &str) -> Result<ClipPlane, String> {
     })
 }
 
+/// `--gradient-opacity`'s points (one value holding a list, for clap).
+#[derive(Clone, Debug)]
+pub(crate) struct GradientPoints(pub Vec<[f64; 2]>);
+
+fn parse_gradient_opacity(s: &str) -> Result<GradientPoints, String> {
+    if s == "none" {
+        return Ok(GradientPoints(Vec::new()));
+    }
+    s.split(',')
+        .map(|p| {
+            let (g, f) = p
+                .split_once(':')
+                .ok_or_else(|| format!("`{p}` is not G:F (magnitude:factor)"))?;
+            Ok([
+                parse_number(g, "data units per mm")?,
+                parse_number(f, "an opacity factor")?,
+            ])
+        })
+        .collect::<Result<_, String>>()
+        .map(GradientPoints)
+}
+
 fn parse_eye(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<&str> = s.split(',').collect();
     if v.len() != 3 {
@@ -308,10 +339,22 @@ impl ViewArgs {
 
     /// The render request these options describe, with the default camera; validated.
     pub(crate) fn request(&self) -> Result<RenderRequest> {
-        let tf = if brickcast_render::tf::PRESETS.contains(&self.tf.as_str()) {
+        let tf = if brickcast_render::tf::PRESETS.contains(&self.tf.as_str())
+            && self.gradient_opacity.is_none()
+            && self.min_gradient.is_none()
+        {
             TfSpec::Preset(self.tf.clone())
         } else {
-            self.transfer_function()?.into()
+            let mut tf = self.transfer_function()?;
+            if let Some(g) = &self.gradient_opacity {
+                tf.gradient_opacity = g.0.clone();
+            }
+            if let Some(m) = self.min_gradient {
+                tf.shading.min_gradient = m;
+            }
+            tf.validate()
+                .context("--gradient-opacity / --min-gradient")?;
+            tf.into()
         };
         let req = RenderRequest {
             width: self.size.0,
@@ -548,6 +591,8 @@ fn main() -> ExitCode {
                 iso: None,
                 crop: None,
                 clip: Vec::new(),
+                gradient_opacity: None,
+                min_gradient: None,
                 projection: Projection::Orthographic,
                 fov: brickcast_render::camera::DEFAULT_FOV,
                 eye: None,

@@ -34,8 +34,11 @@ impl PyTransferFunction {
     /// A transfer function from `points` (`(value, opacity)` pairs) and `colors` (`(value, r, g, b)`,
     /// components 0..1; default white), in `units` `"data"` (HU for CT) or `"fraction"` of the value range.
     #[new]
+    /// `gradient_opacity`: `(gradient magnitude in data units per mm, factor 0..1)` points multiplying the
+    /// opacity (VTK's gradient opacity); `min_gradient`: the magnitude below which shading fades out.
     #[pyo3(signature = (points, colors = None, *, units = "data", name = "custom", ambient = None,
-                        diffuse = None, specular = None, specular_power = None))]
+                        diffuse = None, specular = None, specular_power = None, gradient_opacity = None,
+                        min_gradient = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -47,6 +50,8 @@ impl PyTransferFunction {
         diffuse: Option<f32>,
         specular: Option<f32>,
         specular_power: Option<f32>,
+        gradient_opacity: Option<Vec<(f64, f64)>>,
+        min_gradient: Option<f32>,
     ) -> PyResult<Self> {
         let first = points.first().map_or(0.0, |p| p.0);
         let tf = TransferFunction {
@@ -57,8 +62,47 @@ impl PyTransferFunction {
                 .map(|c| c.iter().map(|&(x, r, g, b)| [x, r, g, b]).collect())
                 .unwrap_or_else(|| vec![[first, 1.0, 1.0, 1.0]]),
             shading: Shading::default(),
+            gradient_opacity: Vec::new(),
         };
-        Self { tf }.with_shading(py, ambient, diffuse, specular, specular_power)
+        Self { tf }
+            .with_shading(py, ambient, diffuse, specular, specular_power)?
+            .with_gradient_opacity(py, gradient_opacity, min_gradient)
+    }
+
+    /// A copy with another gradient opacity (`(magnitude, factor)` points, `[]` for none) and/or
+    /// `min_gradient` (data units per mm).
+    #[pyo3(signature = (points = None, min_gradient = None))]
+    fn with_gradient_opacity(
+        &self,
+        py: Python<'_>,
+        points: Option<Vec<(f64, f64)>>,
+        min_gradient: Option<f32>,
+    ) -> PyResult<Self> {
+        let mut tf = self.tf.clone();
+        if let Some(p) = points {
+            tf.gradient_opacity = p.iter().map(|&(g, f)| [g, f]).collect();
+        }
+        if let Some(m) = min_gradient {
+            tf.shading.min_gradient = m;
+        }
+        tf.validate().map_err(|e| tf_error(py, &e))?;
+        Ok(Self { tf })
+    }
+
+    /// The gradient magnitude (data units per mm) below which shading fades to unshaded.
+    #[getter]
+    fn min_gradient(&self) -> f32 {
+        self.tf.shading.min_gradient
+    }
+
+    /// The gradient opacity points, `(magnitude in data units per mm, factor)`; empty for none.
+    #[getter]
+    fn gradient_opacity(&self) -> Vec<(f64, f64)> {
+        self.tf
+            .gradient_opacity
+            .iter()
+            .map(|p| (p[0], p[1]))
+            .collect()
     }
 
     /// A built-in transfer function (`brickcast.presets()` lists them).

@@ -34,6 +34,7 @@ pub(crate) fn iso_tf(iso: f64, tf: &TransferFunction) -> TransferFunction {
         opacity: vec![[below, 0.0], [iso, 1.0]],
         color: vec![[iso, 1.0, 1.0, 1.0]],
         shading: tf.shading,
+        gradient_opacity: Vec::new(),
     }
 }
 
@@ -106,7 +107,7 @@ impl Kernel<'_> {
         let rgb = match &self.shade {
             Some(sp) => {
                 let g8: [Grad; 8] = std::array::from_fn(|i| self.gradient(hc, i));
-                self.shade_gradient(sp, s.rgb, trilerp4(&g8, hf))
+                self.shade_gradient(sp, s.rgb, trilerp4(&g8, hf)).0
             }
             None => s.rgb,
         };

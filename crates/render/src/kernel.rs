@@ -21,6 +21,62 @@ pub(crate) struct ShadeParams {
     pub kd: f32,
     /// `ks · x^shininess` at `x = i / SPEC_STEPS`, for linear interpolation (no `powf` per sample).
     pub spec: [f32; SPEC_STEPS + 2],
+    /// Lighting on; off, the gradient serves the gradient opacity alone and colours pass unchanged.
+    pub lit: bool,
+    /// `1 / min_gradient` in normal units (stored units per mm): shading fades to unshaded below it; 0 for
+    /// none.
+    pub fade: f32,
+    /// The gradient opacity, if any.
+    pub gop: Option<GradOpacity>,
+}
+
+/// Intervals of the gradient opacity table.
+pub(crate) const GOP_STEPS: usize = 256;
+
+/// A gradient opacity tabulated over the normal's length (the gradient in stored units per mm).
+///
+/// # Invariants
+/// Every entry lies in `[0, 1]` (the factor only lowers opacity, so every skip stays exact); entry
+/// `GOP_STEPS + 1` repeats entry `GOP_STEPS`, so that interpolation at the last index reads in bounds.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct GradOpacity {
+    /// The factor at `i / scale` for `i` in `0..=GOP_STEPS`, then the last one again.
+    pub table: [f32; GOP_STEPS + 2],
+    /// Table index per unit of normal length.
+    pub scale: f32,
+}
+
+impl GradOpacity {
+    /// Tabulates `tf`'s gradient opacity for normals in stored units per mm, where a stored unit is `slope`
+    /// data units; `None` when `tf` has none.
+    pub fn new(tf: &crate::TransferFunction, slope: f64) -> Option<Self> {
+        let last = tf.gradient_opacity.last()?[0];
+        // Data units per mm over the table's span (at least a tiny one: a single point is a constant).
+        let span = last.max(1e-6);
+        let mut table = [0f32; GOP_STEPS + 2];
+        for (i, v) in table.iter_mut().enumerate() {
+            let g = span * i.min(GOP_STEPS) as f64 / GOP_STEPS as f64;
+            *v = tf.gradient_factor(g).clamp(0.0, 1.0) as f32;
+        }
+        Some(Self {
+            table,
+            scale: (slope.abs() * GOP_STEPS as f64 / span) as f32,
+        })
+    }
+
+    /// The factor at normal length `len` (finite, ≥ 0), interpolated.
+    #[inline(always)]
+    pub fn factor(&self, len: f32) -> f32 {
+        let x = len * self.scale;
+        // A plain comparison: x is never NaN.
+        let x = if x < GOP_STEPS as f32 {
+            x
+        } else {
+            GOP_STEPS as f32
+        };
+        let i = x as i32 as usize;
+        self.table[i] + (self.table[i + 1] - self.table[i]) * (x - i as f32)
+    }
 }
 
 /// Intervals of the specular lookup table.
@@ -339,15 +395,28 @@ impl Kernel<'_> {
         [x, y, z, 0.0]
     }
 
-    /// Shades `rgb` with the gradient interpolated from the eight corner gradients.
+    /// Shades `rgb` with the gradient interpolated from the eight corner gradients; also returns the
+    /// gradient opacity factor (1 without one).
     #[inline(always)]
-    pub fn shade(&self, s: &ShadeParams, rgb: [f32; 3], g8: &[Grad; 8], f: [f32; 3]) -> [f32; 3] {
+    pub fn shade(
+        &self,
+        s: &ShadeParams,
+        rgb: [f32; 3],
+        g8: &[Grad; 8],
+        f: [f32; 3],
+    ) -> ([f32; 3], f32) {
         self.shade_gradient(s, rgb, trilerp4(g8, f))
     }
 
-    /// Shades `rgb` with the (interpolated) gradient `g`.
+    /// Shades `rgb` with the (interpolated) gradient `g`; also returns the gradient opacity factor (1
+    /// without one).
+    ///
+    /// The steps, which the lanes ([`crate::cast`]'s `sample::shade`) repeat operation for operation: the
+    /// normal `w` (the gradient in patient space), its squared length; the factor from `|w|`; unlit, the
+    /// colour as it is; without a normal (`|w|² < 1e-12`), the colour times `ka + kd`; else Blinn–Phong,
+    /// faded towards that unshaded colour by `|w|·fade` when that is below 1.
     #[inline(always)]
-    pub fn shade_gradient(&self, s: &ShadeParams, rgb: [f32; 3], g: F4) -> [f32; 3] {
+    pub fn shade_gradient(&self, s: &ShadeParams, rgb: [f32; 3], g: F4) -> ([f32; 3], f32) {
         let n = &s.ncol;
         // Per row i: (n[i][0]·g0 + n[i][1]·g1) + n[i][2]·g2.
         let w = n[2]
@@ -357,13 +426,18 @@ impl Kernel<'_> {
             )
             .to_array();
         let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+        let len = len2.sqrt();
+        let factor = s.gop.as_ref().map_or(1.0, |t| t.factor(len));
+        if !s.lit {
+            return (rgb, factor);
+        }
+        let k = s.ka + s.kd;
         if len2 < 1e-12 {
             // No surface orientation: lit as if facing the light, without highlight.
-            let k = s.ka + s.kd;
-            return rgb.map(|c| c * k);
+            return (rgb.map(|c| c * k), factor);
         }
         // Two-sided: gradients point into denser tissue, away from the viewer on front faces.
-        let ndl = ((w[0] * s.light[0] + w[1] * s.light[1] + w[2] * s.light[2]) / len2.sqrt()).abs();
+        let ndl = ((w[0] * s.light[0] + w[1] * s.light[1] + w[2] * s.light[2]) / len).abs();
         // A plain comparison: ndl is never NaN (len2 is positive).
         let ndl = if ndl > 1.0 { 1.0 } else { ndl };
         let diffuse = s.ka + s.kd * ndl;
@@ -371,11 +445,22 @@ impl Kernel<'_> {
         let x = ndl * SPEC_STEPS as f32;
         let i = x as i32 as usize;
         let spec = s.spec[i] + (s.spec[i + 1] - s.spec[i]) * (x - i as f32);
-        [
+        let lit = [
             rgb[0] * diffuse + spec,
             rgb[1] * diffuse + spec,
             rgb[2] * diffuse + spec,
-        ]
+        ];
+        if s.fade > 0.0 {
+            // A weak gradient's direction is noise: fade towards the unshaded colour.
+            let wgt = len * s.fade;
+            if wgt < 1.0 {
+                return (
+                    std::array::from_fn(|c| rgb[c] * k + (lit[c] - rgb[c] * k) * wgt),
+                    factor,
+                );
+            }
+        }
+        (lit, factor)
     }
 
     /// Front-to-back compositing of premultiplied colour into `acc` (colour) and `t` (transmittance, the

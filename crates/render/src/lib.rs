@@ -43,7 +43,7 @@ use brickcast_accel::{AccelBytes, BrickStats, ClassifyMode, OpacityTable};
 use brickcast_volume::{BrickAccess, Volume};
 pub use camera::{Camera, CameraModel, Projection, Zoom};
 pub use gradient::GradientFilter;
-use kernel::{Kernel, ShadeParams};
+use kernel::{GradOpacity, Kernel, ShadeParams};
 pub use prepare::{ClassifyReport, PrepareReport};
 pub use request::{
     BlendMode, ClipPlane, Crop, CropSpace, GradientCache, RenderRequest, RequestError, Skip,
@@ -383,12 +383,16 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
         };
         let (tf, classification) = req.classification_tf().map_err(RequestError::from)?;
         let shading = req.shading && projector.is_none();
+        // The gradient opacity is compositing's: it needs the gradient whether or not samples are lit.
+        let gop = (req.mode == BlendMode::Composite)
+            .then(|| GradOpacity::new(&tf, self.volume.encoding().slope))
+            .flatten();
         let (classified, class_report) =
             self.prepared
                 .classified(&self.stats, &self.volume, &tf, classification);
         let (lut, table_s) = self.prepared.table(&self.volume, &tf, req.step);
         let dims = self.volume.dims().map(|d| d as i32);
-        let shade = shading.then(|| {
+        let shade = (shading || gop.is_some()).then(|| {
             let nfg = self
                 .volume
                 .world_from_voxel()
@@ -403,6 +407,14 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 ka: tf.shading.ambient,
                 kd: tf.shading.diffuse,
                 spec: ShadeParams::spec_table(tf.shading.specular, tf.shading.shininess),
+                lit: shading,
+                fade: if tf.shading.min_gradient > 0.0 {
+                    // Normals are in stored units per mm, and a stored unit is `slope` data units.
+                    (self.volume.encoding().slope.abs() / tf.shading.min_gradient as f64) as f32
+                } else {
+                    0.0
+                },
+                gop,
             }
         });
         let clipper = clip::Clipper::new(req.crop.as_ref(), &req.clip, &self.volume);

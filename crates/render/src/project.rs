@@ -88,6 +88,7 @@ pub(crate) fn projection_tf(
         opacity,
         color: vec![[lo, 1.0, 1.0, 1.0]],
         shading: Default::default(),
+        gradient_opacity: Vec::new(),
     }
 }
 

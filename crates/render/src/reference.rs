@@ -69,15 +69,17 @@ pub(crate) fn render(
                     continue;
                 };
                 counters.samples_visible += 1;
-                let rgb = match &k.shade {
+                let (rgb, a) = match &k.shade {
                     Some(sp) => {
                         for (i, g) in g8.iter_mut().enumerate() {
                             *g = k.gradient(c, i);
                         }
                         counters.gradients_computed += 8;
-                        k.shade(sp, rgb, &g8, f)
+                        let (rgb, factor) = k.shade(sp, rgb, &g8, f);
+                        // (Without a gradient opacity the factor is 1: the opacity is unchanged.)
+                        (rgb, a * factor)
                     }
-                    None => rgb,
+                    None => (rgb, a),
                 };
                 if k.composite(&mut acc, &mut t, rgb, a) {
                     break;

@@ -8,7 +8,8 @@
 //!   "units": "data",
 //!   "opacity": [[112, 0.0], [3071, 1.0]],
 //!   "color": [[112, 0.9, 0.82, 0.7], [3071, 1.0, 1.0, 1.0]],
-//!   "shading": {"ambient": 0.15, "diffuse": 0.75, "specular": 0.3, "shininess": 24}
+//!   "shading": {"ambient": 0.15, "diffuse": 0.75, "specular": 0.3, "shininess": 24, "min_gradient": 0},
+//!   "gradient_opacity": [[0, 0.0], [60, 1.0]]
 //! }
 //! ```
 //! - `units`: `data` (the default: data units such as HU) or `fraction` (0 = the volume's minimum value,
@@ -17,7 +18,15 @@
 //!   (the opacity unit distance is one voxel); the step correction `α' = 1 − (1 − α)^Δ` is applied for you.
 //! - `color`: piecewise-linear `[x, r, g, b]` points, components in [0, 1]. Beyond the end points both
 //!   functions hold their end values.
-//! - `shading`: Blinn–Phong coefficients of the headlight (all optional).
+//! - `shading`: Blinn–Phong coefficients of the headlight (all optional). `min_gradient` (data units per mm,
+//!   default 0): below this gradient magnitude the shading fades linearly to unshaded (the colour times
+//!   `ambient + diffuse`, as if facing the light), so that noise in flat regions, whose gradients point
+//!   anywhere, does not speckle; 0 leaves only samples without any gradient unshaded.
+//! - `gradient_opacity` (optional; VTK's gradient opacity): piecewise-linear `[g, factor]` points, `g` the
+//!   gradient magnitude in data units per mm (ascending, ≥ 0), `factor` in [0, 1] multiplying each sample's
+//!   opacity (after the step correction), holding its end values beyond the end points. A ramp up from 0
+//!   keeps the boundaries between tissues and makes their homogeneous insides transparent. It applies to
+//!   compositing (`mode` `composite`), shaded or not.
 
 use brickcast_accel::OpacityTable;
 use brickcast_volume::Volume;
@@ -35,6 +44,14 @@ pub struct Shading {
     pub specular: f32,
     /// Specular exponent.
     pub shininess: f32,
+    /// Gradient magnitude (data units per mm) below which shading fades to unshaded; 0: none (then left out
+    /// of the JSON).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub min_gradient: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl Default for Shading {
@@ -44,6 +61,7 @@ impl Default for Shading {
             diffuse: 0.75,
             specular: 0.3,
             shininess: 24.0,
+            min_gradient: 0.0,
         }
     }
 }
@@ -75,6 +93,9 @@ pub struct TransferFunction {
     /// Shading coefficients.
     #[serde(default)]
     pub shading: Shading,
+    /// `[gradient magnitude (data units per mm), opacity factor]` points; empty: no gradient opacity.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gradient_opacity: Vec<[f64; 2]>,
 }
 
 /// Why a transfer function is rejected.
@@ -141,6 +162,7 @@ impl TransferFunction {
                         diffuse: 0.7,
                         specular: 0.2,
                         shininess: 16.0,
+                        ..Shading::default()
                     },
                 ),
                 // Contrast-filled vessels (~200–600 HU) in red, bone faint and white.
@@ -164,6 +186,7 @@ impl TransferFunction {
                         diffuse: 0.7,
                         specular: 0.4,
                         shininess: 32.0,
+                        ..Shading::default()
                     },
                 ),
                 // MR: intensities have no fixed scale, so the preset is in fractions of the value range.
@@ -185,6 +208,7 @@ impl TransferFunction {
             opacity,
             color,
             shading,
+            gradient_opacity: Vec::new(),
         })
     }
 
@@ -248,12 +272,36 @@ impl TransferFunction {
             return bad("opacity and colour components must lie in [0, 1]".into());
         }
         let s = self.shading;
-        if [s.ambient, s.diffuse, s.specular, s.shininess]
-            .iter()
-            .any(|v| !v.is_finite() || *v < 0.0)
+        if [
+            s.ambient,
+            s.diffuse,
+            s.specular,
+            s.shininess,
+            s.min_gradient,
+        ]
+        .iter()
+        .any(|v| !v.is_finite() || *v < 0.0)
             || s.shininess > 1000.0
         {
             return bad("shading coefficients must be finite, ≥ 0 (shininess ≤ 1000)".into());
+        }
+        let g = &self.gradient_opacity;
+        if g.len() > 4096 {
+            return bad("more than 4096 gradient opacity points".into());
+        }
+        if g.iter().flatten().any(|v| !v.is_finite()) {
+            return bad("non-finite gradient opacity value".into());
+        }
+        if g.iter().any(|p| p[0] < 0.0 || !(0.0..=1.0).contains(&p[1])) {
+            return bad(
+                "gradient opacity points need a magnitude ≥ 0 and a factor in [0, 1]".into(),
+            );
+        }
+        if let Some(w) = g.windows(2).find(|w| w[1][0] < w[0][0]) {
+            return bad(format!(
+                "gradient opacity magnitudes must ascend ({} after {})",
+                w[1][0], w[0][0]
+            ));
         }
         Ok(())
     }
@@ -285,6 +333,14 @@ impl TransferFunction {
     /// Opacity per voxel of ray length at data value `x`.
     pub fn alpha(&self, x: f64) -> f64 {
         Self::eval(&self.opacity, x)[1]
+    }
+    /// The gradient opacity factor at gradient magnitude `g` (data units per mm); 1 without one.
+    pub fn gradient_factor(&self, g: f64) -> f64 {
+        if self.gradient_opacity.is_empty() {
+            1.0
+        } else {
+            Self::eval(&self.gradient_opacity, g)[1]
+        }
     }
     /// Colour at data value `x`.
     pub fn rgb(&self, x: f64) -> [f64; 3] {

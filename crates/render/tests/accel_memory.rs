@@ -13,6 +13,7 @@ fn everything_visible() -> TransferFunction {
         opacity: vec![[0.0, 0.5]],
         color: vec![[0.0, 1.0, 1.0, 1.0]],
         shading: Default::default(),
+        gradient_opacity: Vec::new(),
     }
 }
 

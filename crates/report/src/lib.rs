@@ -153,6 +153,7 @@ pub fn worst_case_accel<V: Deref<Target = Volume>>(r: &Renderer<V>) -> AccelByte
         opacity: vec![[0.0, 1.0]],
         color: vec![[0.0, 1.0, 1.0, 1.0]],
         shading: Default::default(),
+        gradient_opacity: Vec::new(),
     };
     r.prepare(&all, ClassifyMode::Post, 1.0)
         .expect("a valid transfer function and step");

@@ -194,6 +194,26 @@ try {
   const unclipped = await change('clip plane off', () => page.uncheck('#clip-on'));
   if (unclipped.h !== back.h) fail('the image does not come back with the clip plane off');
 
+  // Gradient opacity and the shading fade (issue #14): each changes the picture and goes into the TF sent.
+  const gop = await change('gradient opacity on', () => page.check('#gop-on'));
+  const gopTf = await page.evaluate(() => window.brickcast.tf());
+  console.log('gradient opacity', JSON.stringify(gopTf.gradient_opacity));
+  if (gop.h === unclipped.h || gopTf.gradient_opacity.length !== 2) fail('the gradient opacity changed nothing');
+  const steeper = await change('gradient opacity ramp to 300', async () => {
+    await page.fill('#gop-g1', '300'); await page.dispatchEvent('#gop-g1', 'change');
+  });
+  if (steeper.h === gop.h) fail('moving the gradient opacity ramp changed nothing');
+  const gopOff = await change('gradient opacity off', () => page.uncheck('#gop-on'));
+  if (gopOff.h !== unclipped.h) fail('the image does not come back with the gradient opacity off');
+  const faded = await change('unshaded below 200/mm', async () => {
+    await page.fill('#min-gradient', '200'); await page.dispatchEvent('#min-gradient', 'change');
+  });
+  if (faded.h === gopOff.h || (await page.evaluate(() => window.brickcast.tf().shading.min_gradient)) !== 200) fail('the shading fade changed nothing');
+  const unfaded = await change('unshaded below 0', async () => {
+    await page.fill('#min-gradient', '0'); await page.dispatchEvent('#min-gradient', 'change');
+  });
+  if (unfaded.h !== gopOff.h) fail('the image does not come back with the fade off');
+
   // Perspective and fly-through (issue #14): the projection switch, fly keys, looking around, the field of view.
   const ortho = unclipped;
   const persp = await change('perspective', () => page.selectOption('#projection', 'perspective'));

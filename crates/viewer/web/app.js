@@ -18,7 +18,8 @@ let presets = [];
 // The render request's settings the page edits (the server's RenderRequest field names).
 let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto',
   mode: 'composite', window: null, iso: null, jitter: 0, crop: null, clip: [] };
-let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24 };
+let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24, min_gradient: 0 };
+let gradOpacity = [];     // [magnitude (data units per mm), factor] points; [] for none
 let points = [];          // editor points: {x (data units), a, r, g, b}
 let basePoints = null;    // points before the window sliders moved them
 let tfName = '';
@@ -266,7 +267,12 @@ function setTf(tf) {
   const xs = [...new Set([...op.map((p) => p[0]), ...co.map((p) => p[0])])].sort((a, b) => a - b);
   points = xs.map((x) => ({ x, a: evalPts(op, x, 1), r: evalPts(co, x, 1), g: evalPts(co, x, 2), b: evalPts(co, x, 3) }));
   tfName = tf.name || '';
-  shadingCoef = Object.assign({ ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24 }, tf.shading || {});
+  shadingCoef = Object.assign({ ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24, min_gradient: 0 }, tf.shading || {});
+  gradOpacity = (tf.gradient_opacity || []).map((p) => p.slice());
+  $('gop-on').checked = gradOpacity.length > 0;
+  if (gradOpacity.length) { $('gop-g0').value = gradOpacity[0][0]; $('gop-g1').value = gradOpacity[gradOpacity.length - 1][0]; }
+  $('min-gradient').value = shadingCoef.min_gradient;
+  for (const e of document.querySelectorAll('.gop')) e.hidden = !$('gop-on').checked;
   basePoints = null;
   $('win-level').value = 0; $('win-width').value = 0;
   $('preset').value = presets.some((p) => p.name === tfName) ? tfName : '';
@@ -281,8 +287,23 @@ function currentTf() {
     opacity: points.map((p) => [p.x, p.a]),
     color: points.map((p) => [p.x, p.r, p.g, p.b]),
     shading: shadingCoef,
+    gradient_opacity: gradOpacity,
   };
 }
+
+// The gradient opacity ramp and the shading fade from their fields.
+function gradientChanged() {
+  const g0 = Math.max(0, Number($('gop-g0').value) || 0);
+  const g1 = Math.max(g0, Number($('gop-g1').value) || 0);
+  gradOpacity = $('gop-on').checked ? [[g0, 0], [g1, 1]] : [];
+  for (const e of document.querySelectorAll('.gop')) e.hidden = !$('gop-on').checked;
+  const m = Number($('min-gradient').value);
+  shadingCoef.min_gradient = Number.isFinite(m) && m >= 0 ? m : 0;
+  tfName = 'edited'; $('preset').value = '';
+  sendTf();
+  requestView(false);
+}
+['gop-on', 'gop-g0', 'gop-g1', 'min-gradient'].forEach((id) => $(id).addEventListener('change', gradientChanged));
 
 function sendTf() {
   send({ type: 'tf', tf: currentTf() });
@@ -579,6 +600,7 @@ function openScan(path) {
 // For tests: nothing requested or in flight, and the opacity points in page coordinates.
 stats.settings = () => settings;
 stats.camera = () => ({ ...cam });
+stats.tf = () => currentTf();
 stats.idle = () => sentAt.size === 0 && wantInteractive === null && !drag && tfDrag < 0;
 stats.tfPoints = () => {
   const r = tfCanvas.getBoundingClientRect();

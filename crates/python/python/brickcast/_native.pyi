@@ -81,6 +81,8 @@ class TransferFunction:
         diffuse: Optional[float] = None,
         specular: Optional[float] = None,
         specular_power: Optional[float] = None,
+        gradient_opacity: Optional[Sequence[Tuple[float, float]]] = None,
+        min_gradient: Optional[float] = None,
     ) -> "TransferFunction": ...
     @staticmethod
     def preset(name: str) -> "TransferFunction":
@@ -96,6 +98,17 @@ class TransferFunction:
         specular: Optional[float] = None,
         specular_power: Optional[float] = None,
     ) -> "TransferFunction": ...
+    def with_gradient_opacity(
+        self,
+        points: Optional[Sequence[Tuple[float, float]]] = None,
+        min_gradient: Optional[float] = None,
+    ) -> "TransferFunction":
+        """A copy with ``(gradient magnitude in data units per mm, factor)`` points (``[]``: none) and/or the
+        magnitude below which shading fades to unshaded."""
+    @property
+    def gradient_opacity(self) -> List[Tuple[float, float]]: ...
+    @property
+    def min_gradient(self) -> float: ...
     @property
     def name(self) -> str: ...
     @property

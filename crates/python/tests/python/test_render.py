@@ -44,6 +44,12 @@ FRAMES = [
     ("lidc-chest-ct-dicom/dicom", dict(size=(96, 96), crop={"space": "voxel", "min": [0, 0, 0], "max": [511, 412, 274]},
                                        clip=[{"normal": [1, 0, 0.5], "d": -40}], azimuth=30),
      ["--size", "96x96", "--crop", "vox:0:511,0:412,0:274", "--clip=1,0,0.5,-40", "--azimuth", "30"]),
+    # Gradient opacity and the shading fade.
+    ("lidc-chest-ct-dicom/dicom",
+     dict(tf=bc.TransferFunction.preset("ct-soft-tissue").with_gradient_opacity([(0, 0), (100, 1)], min_gradient=30),
+          size=(128, 128), azimuth=30),
+     ["--tf", "ct-soft-tissue", "--gradient-opacity", "0:0,100:1", "--min-gradient", "30", "--size", "128x128",
+      "--azimuth", "30"]),
     # Perspective: orbiting, and from inside the trachea.
     ("lidc-chest-ct-dicom/dicom", dict(projection="perspective", fov=40, size=(128, 112), azimuth=35, elevation=15),
      ["--projection", "perspective", "--fov", "40", "--size", "128x112", "--azimuth", "35", "--elevation", "15"]),
@@ -222,3 +228,14 @@ def test_the_viewer_serves_the_volume(data):
     assert url2 != url
     with pytest.raises(bc.ReadError, match="root"):
         bc.view(vol, root=data / "no-such-folder")
+
+
+def test_gradient_opacity_round_trips_and_is_checked():
+    tf = bc.TransferFunction([(0, 0.0), (100, 1.0)], gradient_opacity=[(0, 0.0), (50, 1.0)], min_gradient=10)
+    assert tf.gradient_opacity == [(0.0, 0.0), (50.0, 1.0)] and tf.min_gradient == 10
+    again = bc.TransferFunction.from_json(tf.to_json())
+    assert again.gradient_opacity == tf.gradient_opacity
+    assert tf.with_gradient_opacity([]).gradient_opacity == []
+    for bad in ([(10, 0.0), (5, 1.0)], [(0, 1.5)], [(-1, 0.5)]):
+        with pytest.raises(bc.InvalidRequest):
+            tf.with_gradient_opacity(bad)

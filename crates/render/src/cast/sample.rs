@@ -388,7 +388,7 @@ fn read_at<S: Simd>(
 }
 
 /// Shading constants as lanes.
-pub(crate) struct LaneShade<S: Simd> {
+pub(crate) struct LaneShade<'a, S: Simd> {
     /// `m[i][j]` of the voxel-gradient-to-normal matrix.
     m: [[S::F; 3]; 3],
     light: [S::F; 3],
@@ -396,12 +396,18 @@ pub(crate) struct LaneShade<S: Simd> {
     kd: S::F,
     /// `ka + kd`: the factor of a sample without a surface orientation.
     flat: S::F,
+    /// Lighting on (off: the gradient opacity alone).
+    lit: bool,
+    /// `1 / min_gradient` in normal units, when positive.
+    fade: Option<S::F>,
+    /// The gradient opacity's table and its index scale.
+    gop: Option<(&'a [f32], S::F)>,
 }
 
-impl<S: Simd> LaneShade<S> {
+impl<'a, S: Simd> LaneShade<'a, S> {
     /// The lanes of `p`.
     #[inline(always)]
-    pub fn new(s: S, p: &crate::kernel::ShadeParams) -> Self {
+    pub fn new(s: S, p: &'a crate::kernel::ShadeParams) -> Self {
         let c = [
             p.ncol[0].to_array(),
             p.ncol[1].to_array(),
@@ -424,12 +430,16 @@ impl<S: Simd> LaneShade<S> {
             ka: s.f_splat(p.ka),
             kd: s.f_splat(p.kd),
             flat: s.f_splat(p.ka + p.kd),
+            lit: p.lit,
+            fade: (p.fade > 0.0).then(|| s.f_splat(p.fade)),
+            gop: p.gop.as_ref().map(|g| (&g.table[..], s.f_splat(g.scale))),
         }
     }
 }
 
-/// Blinn–Phong with a headlight of colour `rgb` with the (interpolated) gradient `g`, as
-/// [`crate::kernel::Kernel::shade_gradient`].
+/// Blinn–Phong with a headlight of colour `rgb` with the (interpolated) gradient `g`, and the gradient
+/// opacity factor when there is one, as [`crate::kernel::Kernel::shade_gradient`] (the same operations per
+/// lane; where it branches, the lanes compute both sides and select).
 #[inline(always)]
 pub(crate) fn shade<S: Simd>(
     s: S,
@@ -437,7 +447,7 @@ pub(crate) fn shade<S: Simd>(
     spec: &[f32],
     rgb: [S::F; 3],
     g: [S::F; 3],
-) -> [S::F; 3] {
+) -> ([S::F; 3], Option<S::F>) {
     let m = &p.m;
     // Row i: n[i][2]·g2 + (n[i][1]·g1 + n[i][0]·g0), the packed scalar order.
     let w = [
@@ -446,18 +456,45 @@ pub(crate) fn shade<S: Simd>(
         m[2][2] * g[2] + (m[2][1] * g[1] + m[2][0] * g[0]),
     ];
     let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    let len = s.f_sqrt(len2);
+    let factor = p.gop.map(|(table, scale)| {
+        let x = s.f_min(len * scale, s.f_splat(crate::kernel::GOP_STEPS as f32));
+        let i = s.f_to_i(x);
+        let (f0, f1) = s.gather_f32x2(table, i);
+        lerp::<S>(f0, f1, x - s.i_to_f(i))
+    });
+    if !p.lit {
+        return (rgb, factor);
+    }
     let flat = s.f_lt(len2, s.f_splat(1e-12));
     let l = &p.light;
-    let ndl = s.f_abs((w[0] * l[0] + w[1] * l[1] + w[2] * l[2]) / s.f_sqrt(len2));
+    let ndl = s.f_abs((w[0] * l[0] + w[1] * l[1] + w[2] * l[2]) / len);
     let ndl = s.f_min(ndl, s.f_splat(1.0));
     let diffuse = p.ka + p.kd * ndl;
     let x = ndl * s.f_splat(crate::kernel::SPEC_STEPS as f32);
     let i = s.f_to_i(x);
     let (s0, s1) = s.gather_f32x2(spec, i);
     let sp = lerp::<S>(s0, s1, x - s.i_to_f(i));
-    [
-        s.f_select(flat, rgb[0] * p.flat, rgb[0] * diffuse + sp),
-        s.f_select(flat, rgb[1] * p.flat, rgb[1] * diffuse + sp),
-        s.f_select(flat, rgb[2] * p.flat, rgb[2] * diffuse + sp),
-    ]
+    let unlit = [rgb[0] * p.flat, rgb[1] * p.flat, rgb[2] * p.flat];
+    let mut out = [
+        rgb[0] * diffuse + sp,
+        rgb[1] * diffuse + sp,
+        rgb[2] * diffuse + sp,
+    ];
+    if let Some(fade) = p.fade {
+        // A weak gradient's direction is noise: fade towards the unshaded colour.
+        let wgt = len * fade;
+        let weak = s.f_lt(wgt, s.f_splat(1.0));
+        for c in 0..3 {
+            out[c] = s.f_select(weak, unlit[c] + (out[c] - unlit[c]) * wgt, out[c]);
+        }
+    }
+    (
+        [
+            s.f_select(flat, unlit[0], out[0]),
+            s.f_select(flat, unlit[1], out[1]),
+            s.f_select(flat, unlit[2], out[2]),
+        ],
+        factor,
+    )
 }

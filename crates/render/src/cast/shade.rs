@@ -113,7 +113,13 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
                     corner_gradients(s, k, bp, &l, &f, m)
                 }
             };
-            rgb = sample::shade(s, lsh, spec, rgb, g);
+            let (shaded, factor) = sample::shade(s, lsh, spec, rgb, g);
+            rgb = shaded;
+            if let Some(f) = factor {
+                // The gradient opacity lowers the sample's opacity (stage 4 composites with it).
+                let a = s.f_load(&buf.alpha[i..]);
+                s.f_store(a * f, &mut buf.alpha[i..]);
+            }
         }
         s.f_store(rgb[0], &mut buf.r[i..]);
         s.f_store(rgb[1], &mut buf.g[i..]);
