@@ -431,8 +431,15 @@ impl<'a, S: Simd> LaneShade<'a, S> {
             kd: s.f_splat(p.kd),
             flat: s.f_splat(p.ka + p.kd),
             lit: p.lit,
-            fade: (p.fade > 0.0).then(|| s.f_splat(p.fade)),
-            gop: p.gop.as_ref().map(|g| (&g.table[..], s.f_splat(g.scale))),
+            fade: if p.fade > 0.0 {
+                Some(s.f_splat(p.fade))
+            } else {
+                None
+            },
+            gop: match &p.gop {
+                Some(g) => Some((&g.table[..], s.f_splat(g.scale))),
+                None => None,
+            },
         }
     }
 }
@@ -457,12 +464,16 @@ pub(crate) fn shade<S: Simd>(
     ];
     let len2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
     let len = s.f_sqrt(len2);
-    let factor = p.gop.map(|(table, scale)| {
-        let x = s.f_min(len * scale, s.f_splat(crate::kernel::GOP_STEPS as f32));
-        let i = s.f_to_i(x);
-        let (f0, f1) = s.gather_f32x2(table, i);
-        lerp::<S>(f0, f1, x - s.i_to_f(i))
-    });
+    // Matches, not `Option::map`: a closure would be compiled outside the backend's instruction set.
+    let factor = match p.gop {
+        Some((table, scale)) => {
+            let x = s.f_min(len * scale, s.f_splat(crate::kernel::GOP_STEPS as f32));
+            let i = s.f_to_i(x);
+            let (f0, f1) = s.gather_f32x2(table, i);
+            Some(lerp::<S>(f0, f1, x - s.i_to_f(i)))
+        }
+        None => None,
+    };
     if !p.lit {
         return (rgb, factor);
     }
