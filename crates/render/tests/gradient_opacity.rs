@@ -8,10 +8,10 @@ mod common;
 use brickcast_accel::ClassifyMode;
 use brickcast_render::tf::Units;
 use brickcast_render::{
-    Camera, GradientCache, Projection, RenderRequest, Renderer, Skip, TfSpec, TransferFunction,
+    Camera, GradientCache, Projection, RenderRequest, Renderer, TfSpec, TransferFunction,
 };
 use brickcast_volume::Volume;
-use common::{isas, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan};
 
 fn with_gradient(tf: &str, points: &[[f64; 2]], min_gradient: f32) -> TfSpec {
     let mut t = TransferFunction::preset(tf).unwrap();
@@ -80,31 +80,17 @@ fn check_volume(name: &str, vol: &Volume) {
             !reference.image.bit_identical(&plain.image),
             "{name} case {ci}: the gradient settings change nothing"
         );
-        for isa in isas() {
-            for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                for (gradient_cache, threads) in [
-                    (GradientCache::Brick, 2),
-                    (GradientCache::Cell, 1),
-                    (GradientCache::None, 2),
-                ] {
-                    let f = r
-                        .render(&RenderRequest {
-                            isa,
-                            skip,
-                            gradient_cache,
-                            threads: Some(threads),
-                            ..base.clone()
-                        })
-                        .unwrap();
-                    assert!(
-                        f.image.bit_identical(&reference.image),
-                        "{name} case {ci} {isa:?} {skip:?} {gradient_cache:?} {threads}: differs from the reference (max 8-bit difference {})",
-                        f.image.max_diff_u8(&reference.image)
-                    );
-                    combos += 1;
-                }
-            }
-        }
+        combos += assert_accelerated_match(
+            &r,
+            &base,
+            &reference.image,
+            &[
+                (GradientCache::Brick, 2),
+                (GradientCache::Cell, 1),
+                (GradientCache::None, 2),
+            ],
+            &format!("{name} case {ci}"),
+        );
     }
     eprintln!("{name}: {combos} accelerated renders with gradient opacity, all identical to the reference");
 }

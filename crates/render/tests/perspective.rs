@@ -5,10 +5,10 @@
 mod common;
 
 use brickcast_render::{
-    BlendMode, Camera, GradientCache, Projection, RenderRequest, Renderer, Skip, Window, Zoom,
+    BlendMode, Camera, GradientCache, Projection, RenderRequest, Renderer, Window, Zoom,
 };
 use brickcast_volume::Volume;
-use common::{isas, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan};
 
 /// Inside the trachea of `lidc-chest-ct-dicom`, a few centimetres below the top of the scan, looking down
 /// it (patient coordinates, mm; found from its air: docs/perspective-lidc-trachea.png).
@@ -82,31 +82,17 @@ fn check_volume(name: &str, vol: &Volume, inside: [f64; 3]) {
                 reference.image.pixels.iter().any(|p| p[3] > 0.1),
                 "{name} {view} {tf} {mode:?}: the reference shows nothing"
             );
-            for isa in isas() {
-                for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                    for (gradient_cache, threads) in [
-                        (GradientCache::Brick, 2),
-                        (GradientCache::Cell, 1),
-                        (GradientCache::None, 1),
-                    ] {
-                        let f = r
-                            .render(&RenderRequest {
-                                isa,
-                                skip,
-                                gradient_cache,
-                                threads: Some(threads),
-                                ..base.clone()
-                            })
-                            .unwrap();
-                        assert!(
-                            f.image.bit_identical(&reference.image),
-                            "{name} {view} {tf} {mode:?} {isa:?} {skip:?} {gradient_cache:?} {threads}: differs from the reference (max 8-bit difference {})",
-                            f.image.max_diff_u8(&reference.image)
-                        );
-                        combos += 1;
-                    }
-                }
-            }
+            combos += assert_accelerated_match(
+                &r,
+                &base,
+                &reference.image,
+                &[
+                    (GradientCache::Brick, 2),
+                    (GradientCache::Cell, 1),
+                    (GradientCache::None, 1),
+                ],
+                &format!("{name} {view} {tf} {mode:?}"),
+            );
         }
     }
     eprintln!("{name}: {combos} accelerated perspective renders, all identical to the reference");

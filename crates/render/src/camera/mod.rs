@@ -17,9 +17,9 @@ pub use orthographic::Orthographic;
 pub use perspective::Perspective;
 
 use crate::request::{RequestError, MAX_ANGLE, MAX_EYE, MAX_FOV, MAX_PAN, MAX_ZOOM, MIN_FOV};
-use brickcast_accel::projection::{Rect, ZBuffer};
+use brickcast_accel::projection::{Footprint, Rect, ZBuffer};
 use brickcast_accel::Classification;
-use brickcast_volume::Volume;
+use brickcast_volume::{Volume, BRICK};
 use serde::{Deserialize, Serialize};
 
 /// How the camera projects.
@@ -263,6 +263,31 @@ pub trait CameraModel: Send + Sync {
     /// Where the rays start, patient coordinates (mm), when they share one point.
     fn eye(&self) -> Option<[f64; 3]> {
         None
+    }
+}
+
+/// The pixels of an image of `width × height` whose rays may cross brick `b` of a volume of `counts` bricks,
+/// from the footprint `fp` of the brick's box, with one pixel of slack: a ray is tested against a brick it
+/// might touch, never missed.
+pub(crate) fn brick_rect(
+    fp: &impl Footprint,
+    b: usize,
+    counts: [usize; 3],
+    width: usize,
+    height: usize,
+) -> Rect {
+    let bc = [
+        b % counts[0],
+        (b / counts[0]) % counts[1],
+        b / (counts[0] * counts[1]),
+    ];
+    let lo = bc.map(|c| (c * BRICK) as f64);
+    let (r, _) = fp.place(3, lo, width, height);
+    Rect {
+        x0: (r.x0 - 1).max(0),
+        y0: (r.y0 - 1).max(0),
+        x1: (r.x1 + 1).min(width as i32 - 1),
+        y1: (r.y1 + 1).min(height as i32 - 1),
     }
 }
 

@@ -1,10 +1,10 @@
 //! The orthographic camera: parallel rays, the octant brick orders and the paper's template projection.
 
-use super::{add, box_corners, dot, norm, scale, Camera, CameraModel, Zoom};
+use super::{add, box_corners, brick_rect, dot, norm, scale, Camera, CameraModel, Zoom};
 use crate::request::RequestError;
 use brickcast_accel::projection::{self, Projection, Rect, Templates, ZBuffer};
 use brickcast_accel::{order, Classification};
-use brickcast_volume::{Mat3, Volume, BRICK};
+use brickcast_volume::{Mat3, Volume};
 
 /// Parallel rays in voxel space.
 ///
@@ -141,20 +141,7 @@ impl CameraModel for Orthographic {
     }
 
     fn brick_pixels(&self, b: usize, counts: [usize; 3]) -> Rect {
-        let bc = [
-            b % counts[0],
-            (b / counts[0]) % counts[1],
-            b / (counts[0] * counts[1]),
-        ];
-        let lo = bc.map(|c| (c * BRICK) as f64);
-        let (r, _) = projection::Footprint::place(&self.templates, 3, lo, self.width, self.height);
-        // One pixel of slack: a ray is tested against a brick it might touch, never missed.
-        Rect {
-            x0: (r.x0 - 1).max(0),
-            y0: (r.y0 - 1).max(0),
-            x1: (r.x1 + 1).min(self.width as i32 - 1),
-            y1: (r.y1 + 1).min(self.height as i32 - 1),
-        }
+        brick_rect(&self.templates, b, counts, self.width, self.height)
     }
 
     fn project_nodes(

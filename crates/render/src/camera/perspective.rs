@@ -1,7 +1,7 @@
 //! The perspective camera: rays from one eye, which may lie inside the volume (a fly-through), the brick
 //! order from the eye's brick, and node footprints from projected corners.
 
-use super::{add, box_corners, dot, norm, scale, sub, Camera, CameraModel, Zoom};
+use super::{add, box_corners, brick_rect, dot, norm, scale, sub, Camera, CameraModel, Zoom};
 use crate::request::RequestError;
 use brickcast_accel::projection::{
     self, Footprint, Rect, ZBuffer, EPS_DEPTH, EPS_PIXELS, NODE_EDGES,
@@ -259,20 +259,7 @@ impl CameraModel for Perspective {
     }
 
     fn brick_pixels(&self, b: usize, counts: [usize; 3]) -> Rect {
-        let bc = [
-            b % counts[0],
-            (b / counts[0]) % counts[1],
-            b / (counts[0] * counts[1]),
-        ];
-        let lo = bc.map(|c| (c * BRICK) as f64);
-        let (r, _) = self.place(3, lo, self.width, self.height);
-        // One pixel of slack, as the orthographic camera's.
-        Rect {
-            x0: (r.x0 - 1).max(0),
-            y0: (r.y0 - 1).max(0),
-            x1: (r.x1 + 1).min(self.width as i32 - 1),
-            y1: (r.y1 + 1).min(self.height as i32 - 1),
-        }
+        brick_rect(self, b, counts, self.width, self.height)
     }
 
     fn project_nodes(

@@ -1,7 +1,7 @@
 //! Helpers shared by the render crate's integration tests.
 #![allow(dead_code)]
 
-use brickcast_render::Isa;
+use brickcast_render::{GradientCache, Image, Isa, RenderRequest, Renderer, Skip};
 use brickcast_volume::Volume;
 
 /// The instruction sets this CPU has; the others are reported as skipped.
@@ -38,4 +38,39 @@ pub fn scan(rel: &str) -> Option<Volume> {
 pub fn phantom(n: usize) -> Volume {
     brickcast_formats::phantom::generate([n, n, n], u64::MAX, &brickcast_formats::no_progress)
         .expect("phantom")
+}
+
+/// Renders `base` with every instruction set of this CPU, every skip mode and each `(gradient cache, threads)`
+/// of `caches`, and asserts each frame equals `reference` bit for bit (`what` names the case in a failure);
+/// returns how many frames it compared.
+pub fn assert_accelerated_match(
+    r: &Renderer<&Volume>,
+    base: &RenderRequest,
+    reference: &Image,
+    caches: &[(GradientCache, usize)],
+    what: &str,
+) -> usize {
+    let mut combos = 0;
+    for isa in isas() {
+        for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
+            for &(gradient_cache, threads) in caches {
+                let f = r
+                    .render(&RenderRequest {
+                        isa,
+                        skip,
+                        gradient_cache,
+                        threads: Some(threads),
+                        ..base.clone()
+                    })
+                    .unwrap();
+                assert!(
+                    f.image.bit_identical(reference),
+                    "{what} {isa:?} {skip:?} {gradient_cache:?} {threads}: differs from the reference (max 8-bit difference {})",
+                    f.image.max_diff_u8(reference)
+                );
+                combos += 1;
+            }
+        }
+    }
+    combos
 }
