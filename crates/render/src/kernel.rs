@@ -50,9 +50,15 @@ impl GradOpacity {
     /// Tabulates `tf`'s gradient opacity for normals in stored units per mm, where a stored unit is `slope`
     /// data units; `None` when `tf` has none.
     pub fn new(tf: &crate::TransferFunction, slope: f64) -> Option<Self> {
-        let last = tf.gradient_opacity.last()?[0];
-        // Data units per mm over the table's span (at least a tiny one: a single point is a constant).
-        let span = last.max(1e-6);
+        let points = &tf.gradient_opacity;
+        let end = points.last()?[1];
+        // The table spans the points up to where the factor stops changing (a trailing constant far out
+        // would squeeze the ramp into a few intervals); at least a tiny span: a single point is a constant.
+        let settled = points
+            .iter()
+            .rposition(|p| p[1] != end)
+            .map_or(0, |i| i + 1);
+        let span = points[settled][0].max(1e-6);
         let mut table = [0f32; GOP_STEPS + 2];
         for (i, v) in table.iter_mut().enumerate() {
             let g = span * i.min(GOP_STEPS) as f64 / GOP_STEPS as f64;
@@ -559,6 +565,23 @@ pub(crate) fn jitter(px: usize, py: usize, seed: u64) -> f32 {
 
 #[cfg(test)]
 mod tests {
+
+    /// The gradient opacity table spans its points up to where the factor settles: a trailing constant far
+    /// out does not coarsen the ramp before it.
+    #[test]
+    fn gradient_opacity_table_keeps_short_ramps() {
+        let mut tf = crate::TransferFunction::preset("ct-bone").unwrap();
+        tf.gradient_opacity = vec![[0.0, 0.0], [5.0, 1.0], [3000.0, 1.0]];
+        let t = super::GradOpacity::new(&tf, 1.0).unwrap();
+        for (g, want) in [(0.0, 0.0), (1.0, 0.2), (2.5, 0.5), (5.0, 1.0), (400.0, 1.0)] {
+            assert!((t.factor(g) - want).abs() < 1e-5, "{g}: {}", t.factor(g));
+        }
+        // Stored units of a tenth of a data unit: the same factors at ten times the normal.
+        let t = super::GradOpacity::new(&tf, 0.1).unwrap();
+        assert!((t.factor(25.0) - 0.5).abs() < 1e-5);
+        tf.gradient_opacity.clear();
+        assert!(super::GradOpacity::new(&tf, 1.0).is_none());
+    }
 
     /// The inline roundings equal the standard library's, at halves, near integers, at large magnitudes and
     /// for the special values.

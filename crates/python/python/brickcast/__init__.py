@@ -264,7 +264,7 @@ def _with_opacity(
         units="data",
         name="%s+opacity" % base.name,
     )
-    return tf2.with_shading(**base.shading)
+    return tf2.with_shading(**base.shading).with_gradient_opacity(base.gradient_opacity, base.min_gradient)
 
 
 def _check_finite(key: str, value: Any) -> None:
@@ -301,6 +301,22 @@ def _request(volume: Volume, tf: Any, settings: Mapping[str, Any], base: Optiona
             except (TypeError, ValueError):
                 raise InvalidRequest("pan %r is not (x, y) in pixels" % (value,)) from None
             _check_finite("pan", camera["pan"])
+        elif key == "eye":
+            # Patient mm; False takes the eye away (the perspective camera orbits again).
+            if value is False:
+                camera["eye"] = None
+            else:
+                try:
+                    x, y, z = value
+                    camera["eye"] = [float(x), float(y), float(z)]
+                except (TypeError, ValueError):
+                    raise InvalidRequest("eye %r is not (x, y, z) in patient mm" % (value,)) from None
+                _check_finite("eye", camera["eye"])
+        elif key == "projection":
+            camera["projection"] = value
+            # Only the perspective projection has an eye: leaving it drops one set before.
+            if value != "perspective" and "eye" not in settings:
+                camera["eye"] = None
         elif key == "jitter":
             # A seed; False turns it off (None, as everywhere, leaves the default: on).
             if value is False:
@@ -431,7 +447,7 @@ def render(
     down), ``roll`` (degrees), ``zoom`` (pixels per voxel or ``"fit"``), ``pan`` (pixels);
     ``projection="perspective"`` casts rays from one eye with a vertical field of view ``fov`` (degrees,
     default 30): orbiting the volume's centre, or from ``eye=(x, y, z)`` (patient mm, inside the volume too: a
-    fly-through), looking along ``azimuth``/``elevation``. ``step`` is the
+    fly-through; ``eye=False`` takes it away), looking along ``azimuth``/``elevation``. ``step`` is the
     sample distance in voxels; ``gradient`` ``"neumann"``/``"central"``...; ``shade`` Blinn-Phong shading;
     ``classification`` ``"post"``/``"pre"``; ``blending`` (``mode``) ``"composite"``, an intensity
     projection ``"maximum"``/``"minimum"``/``"average"``, shown in grey through ``window`` ``(level, width)``

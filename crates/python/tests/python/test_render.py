@@ -239,3 +239,20 @@ def test_gradient_opacity_round_trips_and_is_checked():
     for bad in ([(10, 0.0), (5, 1.0)], [(0, 1.5)], [(-1, 0.5)]):
         with pytest.raises(bc.InvalidRequest):
             tf.with_gradient_opacity(bad)
+
+
+def test_an_eye_can_be_taken_away_frame_by_frame(data):
+    vol = volume(data, "lidc-chest-ct-dicom/dicom")
+    r = bc.Renderer(vol, size=(48, 48), projection="perspective", eye=(-13.5, 122, -417.8), fov=90)
+    inside = r.render()
+    assert inside.request["camera"]["eye"] == [-13.5, 122.0, -417.8]
+    ortho = r.render(projection="orthographic")
+    assert ortho.request["camera"]["eye"] is None
+    assert np.array_equal(np.asarray(ortho), np.asarray(bc.render(vol, size=(48, 48))))
+    orbit = r.render(eye=False)
+    assert orbit.request["camera"]["eye"] is None and not np.array_equal(np.asarray(orbit), np.asarray(inside))
+    with pytest.raises(bc.InvalidRequest):
+        r.render(eye=(1, 2))
+    kept = bc.render(vol, tf=bc.TransferFunction.preset("ct-soft-tissue").with_gradient_opacity([(0, 0), (90, 1)]),
+                     opacity="linear", size=(48, 48), request=None)
+    assert kept.request["tf"]["gradient_opacity"] == [[0.0, 0.0], [90.0, 1.0]]

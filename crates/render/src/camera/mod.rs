@@ -17,7 +17,7 @@ pub use orthographic::Orthographic;
 pub use perspective::Perspective;
 
 use crate::request::{RequestError, MAX_ANGLE, MAX_EYE, MAX_FOV, MAX_PAN, MAX_ZOOM, MIN_FOV};
-use brickcast_accel::projection::{Footprint, Rect, ZBuffer};
+use brickcast_accel::projection::{Rect, ZBuffer};
 use brickcast_accel::Classification;
 use brickcast_volume::{Volume, BRICK};
 use serde::{Deserialize, Serialize};
@@ -266,23 +266,19 @@ pub trait CameraModel: Send + Sync {
     }
 }
 
-/// The pixels of an image of `width × height` whose rays may cross brick `b` of a volume of `counts` bricks,
-/// from the footprint `fp` of the brick's box, with one pixel of slack: a ray is tested against a brick it
-/// might touch, never missed.
-pub(crate) fn brick_rect(
-    fp: &impl Footprint,
-    b: usize,
-    counts: [usize; 3],
-    width: usize,
-    height: usize,
-) -> Rect {
+/// The lowest corner of brick `b` of a volume of `counts` bricks, voxels.
+pub(crate) fn brick_lo(b: usize, counts: [usize; 3]) -> [f64; 3] {
     let bc = [
         b % counts[0],
         (b / counts[0]) % counts[1],
         b / (counts[0] * counts[1]),
     ];
-    let lo = bc.map(|c| (c * BRICK) as f64);
-    let (r, _) = fp.place(3, lo, width, height);
+    bc.map(|c| (c * BRICK) as f64)
+}
+
+/// A brick's footprint `r` on an image of `width × height` with one pixel of slack: a ray is tested against a
+/// brick it might touch, never missed.
+pub(crate) fn with_slack(r: Rect, width: usize, height: usize) -> Rect {
     Rect {
         x0: (r.x0 - 1).max(0),
         y0: (r.y0 - 1).max(0),

@@ -1,6 +1,6 @@
 //! The orthographic camera: parallel rays, the octant brick orders and the paper's template projection.
 
-use super::{add, box_corners, brick_rect, dot, norm, scale, Camera, CameraModel, Zoom};
+use super::{add, box_corners, brick_lo, dot, norm, scale, with_slack, Camera, CameraModel, Zoom};
 use crate::request::RequestError;
 use brickcast_accel::projection::{self, Projection, Rect, Templates, ZBuffer};
 use brickcast_accel::{order, Classification};
@@ -141,7 +141,14 @@ impl CameraModel for Orthographic {
     }
 
     fn brick_pixels(&self, b: usize, counts: [usize; 3]) -> Rect {
-        brick_rect(&self.templates, b, counts, self.width, self.height)
+        let (r, _) = projection::Footprint::place(
+            &self.templates,
+            3,
+            brick_lo(b, counts),
+            self.width,
+            self.height,
+        );
+        with_slack(r, self.width, self.height)
     }
 
     fn project_nodes(

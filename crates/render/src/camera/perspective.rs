@@ -1,8 +1,10 @@
 //! The perspective camera: rays from one eye, which may lie inside the volume (a fly-through), the brick
 //! order from the eye's brick, and node footprints from projected corners.
 
-use super::{add, box_corners, brick_rect, dot, norm, scale, sub, Camera, CameraModel, Zoom};
-use crate::request::RequestError;
+use super::{
+    add, box_corners, brick_lo, dot, norm, scale, sub, with_slack, Camera, CameraModel, Zoom,
+};
+use crate::request::{RequestError, MAX_EYE};
 use brickcast_accel::projection::{
     self, Footprint, Rect, ZBuffer, EPS_DEPTH, EPS_PIXELS, NODE_EDGES,
 };
@@ -94,6 +96,16 @@ impl Perspective {
                     }
                     Zoom::Factor(z) => (min_spacing / z) / s,
                 };
+                // (An eye farther than an explicit one may be would leave f32 ray parameters too coarse.)
+                if dist.is_nan() || dist > MAX_EYE {
+                    return Err(RequestError::OutOfRange {
+                        field: "zoom",
+                        value: format!("{:?}", camera.zoom),
+                        expected: format!(
+                            "a zoom that puts the perspective eye at most {MAX_EYE} mm from the volume (it would stand {dist:.0} mm away)"
+                        ),
+                    });
+                }
                 add(centre, scale(d, -dist))
             }
         };
@@ -164,11 +176,33 @@ impl Perspective {
     }
 }
 
+/// The rectangle without pixels.
+const EMPTY: Rect = Rect {
+    x0: 0,
+    y0: 0,
+    x1: -1,
+    y1: -1,
+};
+
 impl Footprint for Perspective {
     /// The bounding rectangle of the projected vertices of the box (grown by the margin, [`BOX_MARGIN`]),
     /// cut where rays could first meet it, and its distance from the eye; the whole image when the eye is in
-    /// it.
+    /// it, none when no ray reaches it.
     fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
+        self.reach(level, lo, width, height)
+            .unwrap_or((EMPTY, f32::INFINITY))
+    }
+}
+
+impl Perspective {
+    /// [`Footprint::place`], `None` when no ray reaches the box (wholly behind the cut).
+    fn reach(
+        &self,
+        level: usize,
+        lo: [f64; 3],
+        width: usize,
+        height: usize,
+    ) -> Option<(Rect, f32)> {
         let edge = NODE_EDGES[level];
         let lo = lo.map(|v| v - self.margin);
         let hi = lo.map(|v| v + edge + 2.0 * self.margin);
@@ -178,7 +212,7 @@ impl Footprint for Perspective {
         let depth = (dist - EPS_DEPTH) as f32;
         if dist == 0.0 {
             // The eye is in the box: every ray starts in it.
-            return (self.full(), depth);
+            return Some((self.full(), depth));
         }
         // A ray's point at `λ` lies at most `λ·ray_max` from the eye, so the points of the box that any ray
         // meets have `λ ≥ dist / ray_max`: the box cut there projects to a bounded footprint, even when it
@@ -215,13 +249,7 @@ impl Footprint for Perspective {
         }
         if u[0] > u[1] {
             // Wholly before the cut (behind the eye, or beside it out of view): no ray reaches it.
-            let empty = Rect {
-                x0: 0,
-                y0: 0,
-                x1: -1,
-                y1: -1,
-            };
-            return (empty, depth);
+            return None;
         }
         let r = Rect {
             x0: ((u[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
@@ -229,7 +257,7 @@ impl Footprint for Perspective {
             y0: ((v[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
             y1: ((v[1] + EPS_PIXELS).floor().min(height as f64 - 1.0)) as i32,
         };
-        (r, depth)
+        Some((r, depth))
     }
 }
 
@@ -259,7 +287,11 @@ impl CameraModel for Perspective {
     }
 
     fn brick_pixels(&self, b: usize, counts: [usize; 3]) -> Rect {
-        brick_rect(self, b, counts, self.width, self.height)
+        match self.reach(3, brick_lo(b, counts), self.width, self.height) {
+            Some((r, _)) => with_slack(r, self.width, self.height),
+            // No ray reaches it: no slack brings it back (the bricks behind the eye leave the plan).
+            None => EMPTY,
+        }
     }
 
     fn project_nodes(
@@ -328,6 +360,29 @@ mod tests {
         // Behind the eye: its footprint is empty.
         let cam = Perspective::new(&camera(Some(inside)), &v, 64, 48).unwrap();
         assert!(cam.place(0, [48.0, 16.0, 16.0], 64, 48).0.is_empty());
+        // A brick wholly behind the eye leaves the plan (no slack brings it back): brick (1, 2, 0) of the
+        // volume's 4 × 3 × 3 spans x 32..64, y 64..80, z 0..32, ahead of an eye at (40, 30, 20) looking
+        // along +y, behind it looking along −y.
+        let forward = Camera {
+            projection: Projection::Perspective,
+            eye: Some(inside),
+            ..Camera::default()
+        };
+        let ahead = Perspective::new(&forward, &v, 64, 48).unwrap();
+        let back = Camera {
+            azimuth: 180.0,
+            ..forward
+        };
+        let behind = Perspective::new(&back, &v, 64, 48).unwrap();
+        let b = 1 + 4 * 2;
+        assert!(
+            !ahead.brick_pixels(b, [4, 3, 3]).is_empty(),
+            "the brick ahead"
+        );
+        assert!(
+            behind.brick_pixels(b, [4, 3, 3]).is_empty(),
+            "the brick behind"
+        );
         for (eye, boxes) in [
             (None, &outside_boxes[..]),
             (Some(inside), &inside_boxes[..]),
