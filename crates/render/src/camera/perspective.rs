@@ -28,7 +28,7 @@ const MARGIN_PER_VOXEL: f64 = 1e-6;
 /// - The ray of pixel `(px, py)` starts at `eye_voxel` and runs along the unit vector of
 ///   `a + px·du + py·dv`, so ray parameters are voxels from the eye.
 /// - `screen` maps `q − eye_voxel` to `(λ·px, λ·py, λ)`: a point lies on pixel `(px, py)`'s ray when `λ > 0`.
-/// - `eye_voxel` lies at least [`FACE_MARGIN`] from every brick face, so that a ray's first sample (from its f32
+/// - `eye_voxel` lies at least `FACE_MARGIN` from every brick face, so that a ray's first sample (from its f32
 ///   origin) lies in the eye's brick row on each axis, which [`order::from_point`] needs.
 #[derive(Clone, Debug)]
 pub struct Perspective {
@@ -185,7 +185,7 @@ const EMPTY: Rect = Rect {
 };
 
 impl Footprint for Perspective {
-    /// The bounding rectangle of the projected vertices of the box (grown by the margin, [`BOX_MARGIN`]),
+    /// The bounding rectangle of the projected vertices of the box (grown by the margin, `BOX_MARGIN`),
     /// cut where rays could first meet it, and its distance from the eye; the whole image when the eye is in
     /// it, none when no ray reaches it.
     fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
