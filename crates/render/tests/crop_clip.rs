@@ -5,11 +5,11 @@
 mod common;
 
 use brickcast_render::{
-    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, RenderRequest, Renderer, Skip,
-    Window, Zoom,
+    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, RenderRequest, Renderer, Window,
+    Zoom,
 };
 use brickcast_volume::Volume;
-use common::{isas, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan};
 
 fn lidc() -> Option<Volume> {
     scan("lidc-chest-ct-dicom/dicom")
@@ -133,29 +133,13 @@ fn check_volume(name: &str, vol: &Volume) {
                     added < 0.02,
                     "{name} {cut} view {vi}: opacity {added} where the uncut frame shows nothing"
                 );
-                for isa in isas() {
-                    for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                        for (gradient_cache, threads) in
-                            [(GradientCache::Brick, 2), (GradientCache::None, 1)]
-                        {
-                            let f = r
-                                .render(&RenderRequest {
-                                    isa,
-                                    skip,
-                                    gradient_cache,
-                                    threads: Some(threads),
-                                    ..base.clone()
-                                })
-                                .unwrap();
-                            assert!(
-                                f.image.bit_identical(&reference.image),
-                                "{name} {cut} view {vi} {tf} {mode:?} {isa:?} {skip:?} {gradient_cache:?} {threads}: differs from the reference (max 8-bit difference {})",
-                                f.image.max_diff_u8(&reference.image)
-                            );
-                            combos += 1;
-                        }
-                    }
-                }
+                combos += assert_accelerated_match(
+                    &r,
+                    &base,
+                    &reference.image,
+                    &[(GradientCache::Brick, 2), (GradientCache::None, 1)],
+                    &format!("{name} {cut} view {vi} {tf} {mode:?}"),
+                );
             }
         }
     }

@@ -4,10 +4,10 @@
 mod common;
 
 use brickcast_render::{
-    BlendMode, Camera, Crop, CropSpace, GradientCache, RenderRequest, Renderer, Skip, Zoom,
+    BlendMode, Camera, Crop, CropSpace, GradientCache, RenderRequest, Renderer, Zoom,
 };
 use brickcast_volume::Volume;
-use common::{isas, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan};
 
 fn check_volume(name: &str, vol: &Volume, isos: &[f64]) {
     let r = Renderer::new(vol);
@@ -54,30 +54,16 @@ fn check_volume(name: &str, vol: &Volume, isos: &[f64]) {
                         .filter(|p| p[3] == 1.0)
                         .count();
                     assert!(hits > 200, "{name} iso {iso} view {vi}: {hits} pixels hit");
-                    for isa in isas() {
-                        for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
-                            for (gradient_cache, threads) in
-                                [(GradientCache::Brick, 2), (GradientCache::None, 1)]
-                            {
-                                let f = r
-                                    .render(&RenderRequest {
-                                        isa,
-                                        skip,
-                                        gradient_cache,
-                                        threads: Some(threads),
-                                        ..base.clone()
-                                    })
-                                    .unwrap();
-                                assert!(
-                                    f.image.bit_identical(&reference.image),
-                                    "{name} iso {iso} view {vi} crop {} shading {shading} {isa:?} {skip:?} {gradient_cache:?} {threads}: differs from the reference (max 8-bit difference {})",
-                                    crop.is_some(),
-                                    f.image.max_diff_u8(&reference.image)
-                                );
-                                combos += 1;
-                            }
-                        }
-                    }
+                    combos += assert_accelerated_match(
+                        &r,
+                        &base,
+                        &reference.image,
+                        &[(GradientCache::Brick, 2), (GradientCache::None, 1)],
+                        &format!(
+                            "{name} iso {iso} view {vi} crop {} shading {shading}",
+                            crop.is_some()
+                        ),
+                    );
                 }
             }
         }

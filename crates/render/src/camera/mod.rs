@@ -287,6 +287,15 @@ pub(crate) fn with_slack(r: Rect, width: usize, height: usize) -> Rect {
     }
 }
 
+/// The smallest voxel spacing of `volume`, mm (what zoom factors count pixels per).
+pub(crate) fn min_spacing(volume: &Volume) -> f64 {
+    volume
+        .spacing()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The eight corners of `volume`'s sampled box `[0, n−1]³`, patient coordinates (mm).
 pub(crate) fn box_corners(volume: &Volume) -> [[f64; 3]; 8] {
     let (wfv, dims) = (volume.world_from_voxel(), volume.dims());

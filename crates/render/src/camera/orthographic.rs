@@ -1,6 +1,9 @@
 //! The orthographic camera: parallel rays, the octant brick orders and the paper's template projection.
 
-use super::{add, box_corners, brick_lo, dot, norm, scale, with_slack, Camera, CameraModel, Zoom};
+use super::{
+    add, box_corners, brick_lo, dot, min_spacing, norm, scale, with_slack, Camera, CameraModel,
+    Zoom,
+};
 use crate::request::RequestError;
 use brickcast_accel::projection::{self, Projection, Rect, Templates, ZBuffer};
 use brickcast_accel::{order, Classification};
@@ -44,11 +47,7 @@ impl Orthographic {
         let dims = volume.dims();
         let (d, right, up) = camera.basis();
         let centre = wfv.transform_point(dims.map(|n| (n as f64 - 1.0) * 0.5));
-        let min_spacing = volume
-            .spacing()
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
+        let min_spacing = min_spacing(volume);
         // Extent of the sampled box [0, n-1]^3 about its centre, across and along the view.
         let (mut ext_r, mut ext_u, mut radius) = (0.0f64, 0.0f64, 0.0f64);
         for p in box_corners(volume) {

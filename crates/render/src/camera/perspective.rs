@@ -2,7 +2,8 @@
 //! order from the eye's brick, and node footprints from projected corners.
 
 use super::{
-    add, box_corners, brick_lo, dot, norm, scale, sub, with_slack, Camera, CameraModel, Zoom,
+    add, box_corners, brick_lo, dot, min_spacing, norm, scale, sub, with_slack, Camera,
+    CameraModel, Zoom,
 };
 use crate::request::{RequestError, MAX_EYE};
 use brickcast_accel::projection::{
@@ -76,11 +77,7 @@ impl Perspective {
             .iter()
             .map(|&c| norm(sub(c, centre)))
             .fold(0.0f64, f64::max);
-        let min_spacing = volume
-            .spacing()
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
+        let min_spacing = min_spacing(volume);
         let (w, h) = (width as f64, height as f64);
         let tan_v = (camera.fov * 0.5).to_radians().tan();
         // Size of a pixel on the plane one mm in front of the eye, mm.
