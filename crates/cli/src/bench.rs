@@ -182,6 +182,11 @@ fn summarize(mut times: Vec<f64>, samples: u64) -> SkipResult {
 }
 
 pub(crate) fn run(a: BenchArgs) -> Result<()> {
+    if a.view.labels.is_some() {
+        crate::usage!(
+            "bench does not take --labels (its sections render every mode); time labelled frames with `render --labels FILE --azimuths … --json`"
+        );
+    }
     let base = a.view.request()?;
     let tf_name = base.tf.resolve()?.name;
     // What the frames classify with (an intensity projection with a window classifies by the window).

@@ -60,6 +60,59 @@ fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
     }
 }
 
+/// Loads `input`, with a progress bar on stderr when it is a terminal.
+fn load_with_bar(
+    input: &str,
+    opts: &ReadOptions,
+) -> Result<(Volume, LoadReport), brickcast_formats::FormatError> {
+    let bar = if std::io::stderr().is_terminal() {
+        let b = ProgressBar::new(0);
+        b.set_style(
+            ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {elapsed}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        b.set_message(format!("loading {input}"));
+        // Only shown for loads that last: indicatif draws after the first tick.
+        b.enable_steady_tick(std::time::Duration::from_millis(500));
+        Some(b)
+    } else {
+        None
+    };
+    let progress = |done: u64, total: u64| {
+        if let Some(b) = &bar {
+            b.set_length(total);
+            b.set_position(done);
+        }
+    };
+    let r = brickcast_formats::load(input, opts, &progress);
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    r
+}
+
+/// Loads the segmentation at `path` (any format the readers take) and places it on `scan`'s grid by world
+/// coordinates.
+pub(crate) fn load_labels(
+    path: &std::path::Path,
+    scan: &Volume,
+    max_mib: u64,
+) -> Result<brickcast_render::LabelVolume> {
+    use anyhow::Context;
+    let opts = ReadOptions {
+        limit_bytes: max_mib.saturating_mul(1 << 20),
+        ..Default::default()
+    };
+    let name = path.to_string_lossy();
+    let (labels, report) =
+        load_with_bar(&name, &opts).with_context(|| format!("--labels {name}"))?;
+    for w in &report.warnings {
+        eprintln!("brickcast: warning: --labels: {w}");
+    }
+    brickcast_render::LabelVolume::place(scan, &labels).with_context(|| format!("--labels {name}"))
+}
+
 impl InputArgs {
     pub(crate) fn options(&self) -> Result<ReadOptions> {
         let raw = match self.raw_dims {
@@ -96,30 +149,7 @@ impl InputArgs {
     /// Loads the input, with a progress bar on stderr when it is a terminal.
     pub(crate) fn load(&self) -> Result<(Volume, LoadReport)> {
         let opts = self.options()?;
-        let bar = if std::io::stderr().is_terminal() {
-            let b = ProgressBar::new(0);
-            b.set_style(
-                ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {elapsed}")
-                    .expect("template")
-                    .progress_chars("=> "),
-            );
-            b.set_message(format!("loading {}", self.input));
-            // Only shown for loads that last: indicatif draws after the first tick.
-            b.enable_steady_tick(std::time::Duration::from_millis(500));
-            Some(b)
-        } else {
-            None
-        };
-        let progress = |done: u64, total: u64| {
-            if let Some(b) = &bar {
-                b.set_length(total);
-                b.set_position(done);
-            }
-        };
-        let r = brickcast_formats::load(&self.input, &opts, &progress);
-        if let Some(b) = bar {
-            b.finish_and_clear();
-        }
+        let r = load_with_bar(&self.input, &opts);
         let (vol, report) = r?;
         for w in &report.warnings {
             eprintln!("brickcast: warning: {w}");

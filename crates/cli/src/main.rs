@@ -19,9 +19,11 @@ mod input;
 use anyhow::{Context, Result};
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, GradientFilter, Isa, Projection,
-    RenderRequest, Renderer, Skip, TfSpec, TransferFunction, Variants, Window, Zoom,
+    BlendMode, Camera, ClipPlane, Crop, CropSpace, GradientCache, GradientFilter, Isa,
+    LabelDisplay, LabelEntry, Labels, Projection, RenderRequest, Renderer, Skip, TfSpec,
+    TransferFunction, Variants, Window, Zoom,
 };
+use brickcast_volume::Volume;
 use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -83,6 +85,13 @@ struct ViewCmd {
     /// come from the same name and port.
     #[arg(long = "allow-host", value_name = "NAME")]
     allow_hosts: Vec<String>,
+    /// A label volume (segmentation) of the scan, placed by world coordinates; the page lists its labels
+    /// (the page can also open one under `--root`).
+    #[arg(long, value_name = "FILE")]
+    labels: Option<PathBuf>,
+    /// Names and colours of the labels: a JSON table or a 3D Slicer colour table.
+    #[arg(long, value_name = "FILE", requires = "labels")]
+    label_colors: Option<PathBuf>,
 }
 
 #[derive(Args, Clone)]
@@ -169,6 +178,25 @@ pub(crate) struct ViewArgs {
     /// camera orbits the volume's centre at the distance `--zoom` gives.
     #[arg(long, value_parser = parse_eye, allow_hyphen_values = true, value_name = "X,Y,Z")]
     pub eye: Option<[f64; 3]>,
+    /// A label volume (segmentation) to show over the scan: integer labels in any format the readers take
+    /// (NIfTI, NRRD, MetaImage, DICOM), placed by world coordinates (each scan voxel takes the label of the
+    /// nearest label voxel).
+    #[arg(long, value_name = "FILE")]
+    pub labels: Option<PathBuf>,
+    /// Label colours, opacities and names: a JSON table or a 3D Slicer colour table (`value name r g b a`).
+    /// Labels it does not list get the default palette.
+    #[arg(long, value_name = "FILE", requires = "labels")]
+    pub label_colors: Option<PathBuf>,
+    /// How the labels show: the scan coloured by label, the scan masked to the shown labels, or only the
+    /// labels' shaded surfaces.
+    #[arg(long, default_value = "color", value_parser = variant::<LabelDisplay>(), requires = "labels")]
+    pub label_display: LabelDisplay,
+    /// Show only these labels (comma-separated values).
+    #[arg(long, value_delimiter = ',', value_name = "LIST", requires = "labels")]
+    pub show_labels: Vec<u32>,
+    /// Hide these labels (comma-separated values).
+    #[arg(long, value_delimiter = ',', value_name = "LIST", requires = "labels")]
+    pub hide_labels: Vec<u32>,
     /// Instruction set of the render core (a set the CPU lacks is an error).
     #[arg(long, default_value = "auto", value_parser = variant::<Isa>())]
     pub isa: Isa,
@@ -378,10 +406,60 @@ impl ViewArgs {
                 eye: self.eye,
                 ..Camera::default()
             },
+            labels: self.label_style()?,
             ..Default::default()
         };
         req.validate()?;
         Ok(req)
+    }
+
+    /// The labels part of the request: the table file's entries, then `--show-labels` / `--hide-labels`.
+    fn label_style(&self) -> Result<Option<Labels>> {
+        if self.labels.is_none() {
+            return Ok(None);
+        }
+        let mut table = match &self.label_colors {
+            Some(p) => brickcast_render::labels::read_table(p)?,
+            None => Vec::new(),
+        };
+        let changes = self.show_labels.iter().map(|&v| (v, true));
+        for (v, visible) in changes.chain(self.hide_labels.iter().map(|&v| (v, false))) {
+            match table.iter_mut().find(|e| e.value == v) {
+                Some(e) => e.visible = visible,
+                None => table.push(LabelEntry {
+                    visible,
+                    ..LabelEntry::new(v)
+                }),
+            }
+        }
+        Ok(Some(Labels {
+            display: self.label_display,
+            table,
+            hide_others: !self.show_labels.is_empty(),
+        }))
+    }
+
+    /// The renderer of `vol`, with the label volume of `--labels` placed on it.
+    pub(crate) fn renderer<'v>(
+        &self,
+        vol: &'v Volume,
+        max_mib: u64,
+    ) -> Result<Renderer<&'v Volume>> {
+        let r = Renderer::new(vol);
+        Ok(match &self.labels {
+            Some(p) => {
+                let t = std::time::Instant::now();
+                let l = input::load_labels(p, vol, max_mib)?;
+                let labelled = l.labels().skip(1).filter(|(_, n)| *n > 0).count();
+                eprintln!(
+                    "labels: {labelled} labels on the scan's grid ({:.2} s, {} MiB)",
+                    t.elapsed().as_secs_f64(),
+                    l.bytes() >> 20
+                );
+                r.with_labels(std::sync::Arc::new(l))?
+            }
+            None => r,
+        })
     }
 }
 
@@ -407,7 +485,7 @@ fn render(a: RenderArgs) -> Result<()> {
     let t_setup = std::time::Instant::now();
     let (vol, _) = a.input.load()?;
     let load_s = t_setup.elapsed().as_secs_f64();
-    let r = Renderer::new(&vol);
+    let r = a.view.renderer(&vol, a.input.max_mib)?;
     let (tf, classification) = req.classification_tf()?;
     if let Some(w) = brickcast_render::tf::transparency_warning(&tf, &vol) {
         eprintln!("brickcast: warning: {w}");
@@ -535,7 +613,16 @@ fn view(a: ViewCmd) -> Result<()> {
             .collect();
         parts[parts.len().saturating_sub(2)..].join("/")
     };
-    let loaded = brickcast_viewer::Loaded::new(vol, &report, &name);
+    let mut loaded = brickcast_viewer::Loaded::new(vol, &report, &name);
+    if let Some(p) = &a.labels {
+        let table = match &a.label_colors {
+            Some(t) => brickcast_render::labels::read_table(t)?,
+            None => Vec::new(),
+        };
+        let l = input::load_labels(p, &loaded.volume, a.input.max_mib)?;
+        let file = p.file_name().unwrap_or_default().to_string_lossy();
+        loaded = loaded.with_labels(l, &file, &table);
+    }
     let hosts = a
         .allow_hosts
         .iter()
@@ -596,6 +683,11 @@ fn main() -> ExitCode {
                 projection: Projection::Orthographic,
                 fov: brickcast_render::camera::DEFAULT_FOV,
                 eye: None,
+                labels: None,
+                label_colors: None,
+                label_display: LabelDisplay::Color,
+                show_labels: Vec::new(),
+                hide_labels: Vec::new(),
                 isa: Isa::Auto,
                 threads: None,
             };
@@ -615,9 +707,10 @@ fn main() -> ExitCode {
 /// asks for something invalid (clap's own usage errors exit 2 as well); 1 anything else (rendering, writing).
 fn exit_code(e: &anyhow::Error) -> u8 {
     use brickcast_render::{tf::TfError, RenderError, RequestError};
-    if e.chain()
-        .any(|c| c.downcast_ref::<brickcast_formats::FormatError>().is_some())
-    {
+    if e.chain().any(|c| {
+        c.downcast_ref::<brickcast_formats::FormatError>().is_some()
+            || c.is::<brickcast_render::LabelError>()
+    }) {
         3
     } else if e.chain().any(|c| {
         c.is::<UsageError>()

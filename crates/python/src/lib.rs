@@ -7,6 +7,7 @@
 #![deny(unsafe_code)]
 
 mod errors;
+mod labels;
 mod tf;
 mod volume;
 
@@ -28,13 +29,34 @@ struct PyRenderer {
 
 #[pymethods]
 impl PyRenderer {
-    /// A renderer of `volume`, sharing its pre-processing (per-brick statistics).
+    /// A renderer of `volume`, sharing its pre-processing (per-brick statistics), with `labels` (placed on
+    /// `volume`) if given.
     #[new]
-    fn new(py: Python<'_>, volume: &Bound<'_, PyVolume>) -> PyResult<Self> {
+    #[pyo3(signature = (volume, labels = None))]
+    fn new(
+        py: Python<'_>,
+        volume: &Bound<'_, PyVolume>,
+        labels: Option<&Bound<'_, labels::PyLabelMap>>,
+    ) -> PyResult<Self> {
         let v = volume.get();
-        let stats = py.detach(|| v.stats());
-        let renderer =
-            Renderer::with_stats(v.volume.clone(), stats).expect("statistics of the same volume");
+        let renderer = match labels {
+            Some(l) => {
+                let l = l.get();
+                if l.labels.dims() != v.volume.dims() {
+                    return Err(raise(
+                        py,
+                        ErrorKind::InvalidRequest,
+                        "the labels are placed on another volume".into(),
+                    ));
+                }
+                l.renderer(py)
+            }
+            None => {
+                let stats = py.detach(|| v.stats());
+                Renderer::with_stats(v.volume.clone(), stats)
+                    .expect("statistics of the same volume")
+            }
+        };
         Ok(Self {
             renderer: Arc::new(renderer),
         })
@@ -183,6 +205,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVolume>()?;
     m.add_class::<PyRenderer>()?;
     m.add_class::<tf::PyTransferFunction>()?;
+    m.add_class::<labels::PyLabelMap>()?;
+    m.add_function(wrap_pyfunction!(labels::place_labels, m)?)?;
+    m.add_function(wrap_pyfunction!(labels::read_label_table, m)?)?;
     m.add_function(wrap_pyfunction!(volume::load, m)?)?;
     m.add_function(wrap_pyfunction!(encode_png, m)?)?;
     m.add_function(wrap_pyfunction!(view, m)?)?;

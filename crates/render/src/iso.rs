@@ -104,12 +104,17 @@ impl Kernel<'_> {
         let hit: [i64; 3] =
             std::array::from_fn(|i| back[i] + (r.d_fix[i] as f64 * t).round() as i64);
         let (hc, hf, _) = self.value_at_fix(hit).or_else(|| self.value_at_fix(p))?;
+        // A label surface takes the colour of the label around the hit.
+        let base = match self.labels {
+            Some(l) => l.surface_color(hc, hf).unwrap_or(s.rgb),
+            None => s.rgb,
+        };
         let rgb = match &self.shade {
             Some(sp) => {
                 let g8: [Grad; 8] = std::array::from_fn(|i| self.gradient(hc, i));
-                self.shade_gradient(sp, s.rgb, trilerp4(&g8, hf)).0
+                self.shade_gradient(sp, base, trilerp4(&g8, hf)).0
             }
-            None => s.rgb,
+            None => base,
         };
         Some([rgb[0], rgb[1], rgb[2], 1.0])
     }

@@ -129,6 +129,8 @@ pub(crate) struct Kernel<'a> {
     pub clip: Option<&'a crate::clip::Clipper>,
     /// The isosurface, when the frame is one (then classification is post; stage 3 does not run).
     pub iso: Option<&'a crate::iso::IsoSurface>,
+    /// The label volume's look, when the frame shows labels.
+    pub labels: Option<&'a crate::labels::LabelLook<'a>>,
 }
 
 /// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
@@ -658,6 +660,7 @@ mod tests {
                 stats: None,
                 clip: None,
                 iso: None,
+                labels: None,
             };
             // Origins 50 voxels back from points in and around the box (integer points graze faces).
             let target = if case % 3 == 0 {

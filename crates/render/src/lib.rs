@@ -31,6 +31,7 @@ mod clip;
 pub mod gradient;
 mod iso;
 mod kernel;
+pub mod labels;
 mod plan;
 mod prepare;
 mod project;
@@ -44,6 +45,7 @@ use brickcast_volume::{BrickAccess, Volume};
 pub use camera::{Camera, CameraModel, Projection, Zoom};
 pub use gradient::GradientFilter;
 use kernel::{GradOpacity, Kernel, ShadeParams};
+pub use labels::{LabelDisplay, LabelEntry, LabelError, LabelVolume, Labels};
 pub use prepare::{ClassifyReport, PrepareReport};
 pub use request::{
     BlendMode, ClipPlane, Crop, CropSpace, GradientCache, RenderRequest, RequestError, Skip,
@@ -206,6 +208,9 @@ pub enum RenderError {
     /// The request is invalid.
     #[error(transparent)]
     Request(#[from] RequestError),
+    /// The request shows labels, and the renderer has no label volume.
+    #[error("`labels`: the request shows labels, but no label volume was given")]
+    NoLabels,
     /// A thread pool of the requested size could not be started.
     #[error("cannot start a pool of {threads} threads: {reason}")]
     Threads {
@@ -228,7 +233,13 @@ pub struct Renderer<V: Deref<Target = Volume> = Arc<Volume>> {
     prepared: prepare::Prepared,
     pools: Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>,
     scratch: cast::ScratchPool,
+    labels: Option<Arc<LabelVolume>>,
+    /// The `surfaces` display's indicator volume of the shown labels, and its renderer.
+    indicator: Mutex<Option<Indicator>>,
 }
+
+/// The shown labels (per slot) and the renderer of their indicator volume.
+type Indicator = (Vec<bool>, Arc<Renderer<Arc<Volume>>>);
 
 impl<V: Deref<Target = Volume>> Renderer<V> {
     /// Pre-processing: per-brick statistics.
@@ -240,7 +251,28 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             prepared: prepare::Prepared::default(),
             pools: Mutex::new(HashMap::new()),
             scratch: cast::ScratchPool::default(),
+            labels: None,
+            indicator: Mutex::new(None),
         }
+    }
+
+    /// The renderer with a label volume placed on its volume's grid ([`LabelVolume::place`]), for requests
+    /// that show labels ([`RenderRequest::labels`]).
+    pub fn with_labels(mut self, labels: Arc<LabelVolume>) -> Result<Self, LabelError> {
+        if labels.dims() != self.volume.dims() {
+            return Err(LabelError::Dims {
+                labels: labels.dims(),
+                scan: self.volume.dims(),
+            });
+        }
+        self.labels = Some(labels);
+        *self.indicator.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
+        Ok(self)
+    }
+
+    /// The label volume, if one was given.
+    pub fn labels(&self) -> Option<&Arc<LabelVolume>> {
+        self.labels.as_ref()
     }
 
     /// A renderer over `volume` that shares the pre-processing of another renderer of the same volume
@@ -258,6 +290,8 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             prepared: prepare::Prepared::default(),
             pools: Mutex::new(HashMap::new()),
             scratch: cast::ScratchPool::default(),
+            labels: None,
+            indicator: Mutex::new(None),
         })
     }
 
@@ -367,6 +401,58 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
     /// Renders the frame `req` describes.
     pub fn render(&self, req: &RenderRequest) -> Result<Frame, RenderError> {
         req.validate()?;
+        let Some(style) = &req.labels else {
+            return self.render_frame(req, None);
+        };
+        let labels = self.labels.as_ref().ok_or(RenderError::NoLabels)?;
+        if style.display != LabelDisplay::Surfaces {
+            return self.render_frame(req, Some(&labels.look(style)));
+        }
+        // Surfaces: the isosurface at half of the shown labels' indicator, coloured by label.
+        let shown = labels.shown(style);
+        let inner = {
+            let mut slot = self.indicator.lock().unwrap_or_else(|e| e.into_inner());
+            match slot.as_ref().filter(|(s, _)| *s == shown) {
+                Some((_, r)) => r.clone(),
+                None => {
+                    let vol = labels
+                        .indicator(&self.volume, &shown)
+                        .ok_or(RenderError::NoLabels)?;
+                    let r = Arc::new(Renderer::new(Arc::new(vol)));
+                    *slot = Some((shown, r.clone()));
+                    r
+                }
+            }
+        };
+        let tf = req.tf.resolve().map_err(RequestError::from)?;
+        let surface_tf = TransferFunction {
+            name: "label surfaces".into(),
+            units: tf::Units::Data,
+            opacity: vec![[0.0, 0.0], [labels::INDICATOR as f64, 1.0]],
+            color: vec![[0.0, 1.0, 1.0, 1.0]],
+            shading: tf::Shading {
+                min_gradient: 0.0,
+                ..tf.shading
+            },
+            gradient_opacity: Vec::new(),
+        };
+        let inner_req = RenderRequest {
+            tf: surface_tf.into(),
+            mode: BlendMode::Isosurface,
+            iso: Some(labels::INDICATOR as f64 / 2.0),
+            classification: ClassifyMode::Post,
+            window: None,
+            labels: None,
+            ..req.clone()
+        };
+        inner.render_frame(&inner_req, Some(&labels.look(style)))
+    }
+
+    fn render_frame(
+        &self,
+        req: &RenderRequest,
+        labels: Option<&labels::LabelLook>,
+    ) -> Result<Frame, RenderError> {
         let t_pre = Instant::now();
         let tf = req.tf.resolve().map_err(RequestError::from)?;
         let (w, h) = (req.width as usize, req.height as usize);
@@ -432,6 +518,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             stats: Some(&self.stats),
             clip: clipper.as_ref(),
             iso: isosurface.as_ref(),
+            labels,
         };
         let mut counters = Counters::default();
         // Vector gathers need every brick's neighbourhood within i32 offsets (slices up to about 8192 × 8192

@@ -69,6 +69,11 @@ pub(crate) fn render(
                     continue;
                 };
                 counters.samples_visible += 1;
+                // The label of the nearest voxel: its colour and opacity factor, before shading.
+                let (rgb, a) = match k.labels {
+                    Some(l) => l.sample(c, f, rgb, a),
+                    None => (rgb, a),
+                };
                 let (rgb, a) = match &k.shade {
                     Some(sp) => {
                         for (i, g) in g8.iter_mut().enumerate() {

@@ -246,6 +246,9 @@ pub struct RenderRequest {
     pub crop: Option<Crop>,
     /// Clip planes (at most [`MAX_CLIP_PLANES`]); everything on their far side is removed.
     pub clip: Vec<ClipPlane>,
+    /// How the renderer's label volume shows (`None`: not at all); composite frames only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub labels: Option<crate::labels::Labels>,
     /// Skipping of transparent regions.
     pub skip: Skip,
     /// Gradient caching.
@@ -284,6 +287,7 @@ impl Default for RenderRequest {
             iso: None,
             crop: None,
             clip: Vec::new(),
+            labels: None,
             skip: Skip::All,
             gradient_cache: GradientCache::Brick,
             isa: Isa::Auto,
@@ -321,6 +325,9 @@ pub enum RequestError {
         /// What it needs.
         needs: &'static str,
     },
+    /// The labels part is unusable.
+    #[error("`labels`: {0}")]
+    Labels(String),
     /// Not JSON of this type.
     #[error("render request JSON: `{field}`: {source}")]
     Json {
@@ -450,6 +457,15 @@ impl RenderRequest {
                 ));
             }
         }
+        if let Some(l) = &self.labels {
+            if self.mode != BlendMode::Composite {
+                return Err(RequestError::Labels(format!(
+                    "labels show in mode composite only, not {}",
+                    format!("{:?}", self.mode).to_lowercase()
+                )));
+            }
+            l.validate().map_err(RequestError::Labels)?;
+        }
         if !(self.ert > 0.0 && self.ert <= 1.0) {
             return Err(out_of_range("ert", self.ert, "(0, 1]"));
         }
@@ -526,6 +542,10 @@ pub trait Variants: Sized + Copy + Serialize + for<'de> Deserialize<'de> + 'stat
 impl Variants for Skip {
     const VARIANTS: &'static [Self] = &[Skip::None, Skip::Bricks, Skip::Octree, Skip::All];
     const NAMES: &'static [&'static str] = &["none", "bricks", "octree", "all"];
+}
+impl Variants for crate::labels::LabelDisplay {
+    const VARIANTS: &'static [Self] = &[Self::Color, Self::Mask, Self::Surfaces];
+    const NAMES: &'static [&'static str] = &["color", "mask", "surfaces"];
 }
 impl Variants for GradientCache {
     const VARIANTS: &'static [Self] = &[
@@ -819,5 +839,6 @@ mod tests {
         names_match_serde::<GradientFilter>();
         names_match_serde::<ClassifyMode>();
         names_match_serde::<crate::camera::Projection>();
+        names_match_serde::<crate::labels::LabelDisplay>();
     }
 }

@@ -246,6 +246,37 @@ try {
   const orthoAgain = await change('orthographic again', () => page.selectOption('#projection', 'orthographic'));
   if (orthoAgain.h === wide.h || (await page.evaluate(() => window.brickcast.camera().eye)) !== null) fail('orthographic again kept the eye');
 
+  // Label volumes (issue #14): open a segmentation as labels of the phantom, colour, mask, surfaces, toggles.
+  const unlabelled = orthoAgain;
+  await page.click('#open-btn');
+  await page.waitForSelector('#open-list li', { timeout: 10000 });
+  await page.check('#open-as-labels');
+  const coloured = await change('labels opened (colour the scan)', async () => {
+    await page.click('#open-list li:has-text("phantom-labels.nrrd")');
+    await page.waitForFunction(() => window.brickcast.labels().length === 3, null, { timeout: 30000 })
+      .catch(() => fail('no label list after opening the labels'));
+  });
+  const items = await page.evaluate(() => window.brickcast.labels());
+  console.log('labels', JSON.stringify(items.map((l) => [l.value, l.voxels])));
+  if (coloured.h === unlabelled.h) fail('the labels changed nothing');
+  if (await page.evaluate(() => document.getElementById('labels-section').hidden)) fail('the labels section is hidden');
+  const hidden1 = await change('label 1 hidden', () => page.uncheck('#label-1'));
+  if (hidden1.h === coloured.h) fail('hiding a label changed nothing');
+  const recoloured = await change('label 2 recoloured', async () => {
+    await page.evaluate(() => {
+      const e = document.getElementById('label-color-2'); e.value = '#00ff00'; e.dispatchEvent(new Event('change'));
+    });
+  });
+  if (recoloured.h === hidden1.h) fail('recolouring a label changed nothing');
+  const masked = await change('mask the scan', () => page.selectOption('#label-display', 'mask'));
+  if (masked.h === recoloured.h || masked.lit >= unlabelled.lit) fail('the mask did not remove the unlabelled scan');
+  const surfaces = await change('label surfaces', () => page.selectOption('#label-display', 'surfaces'));
+  if (surfaces.h === masked.h || surfaces.lit < 1000) fail('no label surfaces');
+  const noneShown = await change('hide all labels', () => page.click('#labels-none'));
+  if (noneShown.lit > 0) fail(`surfaces of hidden labels still drawn (${noneShown.lit} lit pixels)`);
+  const labelsOff = await change('labels off', () => page.uncheck('#labels-on'));
+  if (labelsOff.h !== unlabelled.h) fail('the image does not come back with the labels off');
+
   // Double-click resets to the anterior view.
   await page.mouse.dblclick(cx, cy);
   n = await waitStill(n, 'double-click reset');

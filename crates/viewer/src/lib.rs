@@ -41,6 +41,8 @@ pub struct Loaded {
     pub histogram: Histogram,
     /// Its pre-processing (per-brick statistics), shared by every connection's renderer.
     pub stats: Arc<brickcast_accel::BrickStats>,
+    /// A label volume placed on it, and its list for the page.
+    pub labels: Option<(Arc<brickcast_render::LabelVolume>, protocol::LabelsInfo)>,
 }
 
 impl Loaded {
@@ -81,7 +83,21 @@ impl Loaded {
             volume,
             info,
             histogram,
+            labels: None,
         }
+    }
+
+    /// The scan with a label volume placed on it ([`brickcast_render::LabelVolume::place`]): every connection
+    /// starts with it; `name` is the label file's, `table` gives the page names and colours.
+    pub fn with_labels(
+        mut self,
+        labels: brickcast_render::LabelVolume,
+        name: &str,
+        table: &[brickcast_render::LabelEntry],
+    ) -> Self {
+        let info = protocol::LabelsInfo::new(name, &labels, table);
+        self.labels = Some((Arc::new(labels), info));
+        self
     }
 }
 
@@ -145,27 +161,46 @@ impl AppState {
             .and_then(Weak::upgrade)
     }
 
+    /// Reads a file under the root (as the page may see its errors: paths relative to the root).
+    fn read(
+        &self,
+        input: &str,
+        progress: brickcast_formats::Progress<'_>,
+    ) -> Result<(Volume, LoadReport), String> {
+        // Detached data files must lie under the root, as the headers naming them do.
+        let opts = ReadOptions {
+            data_root: self.root.as_ref().map(|r| r.dir().to_path_buf()),
+            ..self.read_options.clone()
+        };
+        brickcast_formats::load(input, &opts, progress).map_err(|e: FormatError| {
+            // The full chain: which file, which field, and the cause.
+            let s = e.chain();
+            // Only paths relative to the root reach the page.
+            match &self.root {
+                Some(root) => root.redact(&s),
+                None => s,
+            }
+        })
+    }
+
+    /// Reads the segmentation `input` and places it on `scan`.
+    fn load_labels(
+        &self,
+        input: &str,
+        scan: &Volume,
+        progress: brickcast_formats::Progress<'_>,
+    ) -> Result<brickcast_render::LabelVolume, String> {
+        let (labels, _) = self.read(input, progress)?;
+        brickcast_render::LabelVolume::place(scan, &labels).map_err(|e| e.to_string())
+    }
+
     fn load(
         &self,
         input: &str,
         name: &str,
         progress: brickcast_formats::Progress<'_>,
     ) -> Result<Arc<Loaded>, String> {
-        // Detached data files must lie under the root, as the headers naming them do.
-        let opts = ReadOptions {
-            data_root: self.root.as_ref().map(|r| r.dir().to_path_buf()),
-            ..self.read_options.clone()
-        };
-        let (vol, report) =
-            brickcast_formats::load(input, &opts, progress).map_err(|e: FormatError| {
-                // The full chain: which file, which field, and the cause.
-                let s = e.chain();
-                // Only paths relative to the root reach the page.
-                match &self.root {
-                    Some(root) => root.redact(&s),
-                    None => s,
-                }
-            })?;
+        let (vol, report) = self.read(input, progress)?;
         let mut report = report;
         if let Some(root) = &self.root {
             for w in &mut report.warnings {

@@ -65,6 +65,12 @@ pub enum ClientMsg {
         /// Path relative to the root, `/`-separated.
         path: String,
     },
+    /// Open a segmentation under the root as the current scan's label volume (placed by world
+    /// coordinates); its labels show once the request's `labels` says how.
+    Labels {
+        /// Path relative to the root, `/`-separated.
+        path: String,
+    },
 }
 
 /// A client message that is not acceptable.
@@ -137,7 +143,7 @@ impl ClientMsg {
                 apply_settings(&RenderRequest::default(), request)?;
             }
             ClientMsg::List { dir } => check_rel("dir", dir)?,
-            ClientMsg::Open { path } => check_rel("path", path)?,
+            ClientMsg::Open { path } | ClientMsg::Labels { path } => check_rel("path", path)?,
         }
         Ok(())
     }
@@ -207,6 +213,58 @@ pub struct VolumeInfo {
     pub warnings: Vec<String>,
 }
 
+/// A label volume as the page lists it.
+#[derive(Clone, Debug, Serialize)]
+pub struct LabelsInfo {
+    /// The label file, as opened (relative to the root) or given.
+    pub name: String,
+    /// Its labels on the scan's grid (the background left out), ascending.
+    pub labels: Vec<LabelItem>,
+}
+
+/// One label of a [`LabelsInfo`].
+#[derive(Clone, Debug, Serialize)]
+pub struct LabelItem {
+    /// The label value.
+    pub value: u32,
+    /// Voxels of the scan's grid that hold it.
+    pub voxels: u64,
+    /// Its name, from a colour table.
+    pub name: Option<String>,
+    /// Its colour (a colour table's, else the default palette's), components in [0, 1].
+    pub color: [f32; 3],
+    /// Its opacity factor from a colour table (1 without).
+    pub opacity: f32,
+}
+
+impl LabelsInfo {
+    /// The list of `labels` with the names and colours of `table` (entries of other values ignored).
+    pub fn new(
+        name: &str,
+        labels: &brickcast_render::LabelVolume,
+        table: &[brickcast_render::LabelEntry],
+    ) -> Self {
+        let style = brickcast_render::Labels {
+            table: table.to_vec(),
+            ..Default::default()
+        };
+        Self {
+            name: name.into(),
+            labels: labels
+                .labels()
+                .filter(|&(v, n)| v != 0 && n > 0)
+                .map(|(value, voxels)| LabelItem {
+                    value,
+                    voxels,
+                    name: style.entry(value).and_then(|e| e.name.clone()),
+                    color: style.color(value),
+                    opacity: style.entry(value).map_or(1.0, |e| e.opacity),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// The volume's histogram in data units.
 #[derive(Clone, Debug, Serialize)]
 pub struct Histogram {
@@ -254,6 +312,11 @@ pub enum ServerMsg {
         histogram: Histogram,
         /// The transfer function now in use (a default for the modality after an `open`).
         tf: TransferFunction,
+    },
+    /// A label volume is placed on the scan (after `labels`, and at connection when the server was given one).
+    Labels {
+        /// Its labels.
+        info: LabelsInfo,
     },
     /// A folder listing.
     Listing {

@@ -12,10 +12,10 @@
 //! - A client that does not take a message within [`SEND_TIMEOUT_S`] is disconnected.
 
 use crate::image;
-use crate::protocol::{ClientMsg, FrameHeader, ServerMsg, ViewReq};
+use crate::protocol::{ClientMsg, FrameHeader, LabelsInfo, ServerMsg, ViewReq};
 use crate::{AppState, Loaded};
 use axum::extract::ws::{Message, WebSocket};
-use brickcast_render::{Camera, RenderRequest, Renderer, TransferFunction, Zoom};
+use brickcast_render::{Camera, LabelVolume, RenderRequest, Renderer, TransferFunction, Zoom};
 use futures_util::{SinkExt, StreamExt};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -43,12 +43,17 @@ struct Pending {
     /// Settings messages in order (each sets some fields of the request).
     settings: Vec<serde_json::Map<String, serde_json::Value>>,
     open: Option<String>,
+    labels: Option<String>,
     closed: bool,
 }
 
 impl Pending {
     fn any(&self) -> bool {
-        self.view.is_some() || self.tf.is_some() || !self.settings.is_empty() || self.open.is_some()
+        self.view.is_some()
+            || self.tf.is_some()
+            || !self.settings.is_empty()
+            || self.open.is_some()
+            || self.labels.is_some()
     }
 }
 
@@ -182,7 +187,12 @@ pub async fn run(socket: WebSocket, state: Arc<AppState>) {
                         }
                         p.settings.push(request)
                     }
-                    ClientMsg::Open { path } => p.open = Some(path),
+                    ClientMsg::Open { path } => {
+                        // Labels asked for before belong to the scan being replaced.
+                        p.labels = None;
+                        p.open = Some(path)
+                    }
+                    ClientMsg::Labels { path } => p.labels = Some(path),
                     ClientMsg::List { .. } => unreachable!("handled above"),
                 }
                 drop(p);
@@ -206,15 +216,25 @@ pub fn default_tf(loaded: &Loaded) -> TransferFunction {
     TransferFunction::preset(if mr { "mr-default" } else { "ct-bone" }).expect("preset exists")
 }
 
-/// A connection's renderer over a loaded scan, on the scan's shared pre-processing.
-fn renderer_of(loaded: &Loaded) -> Renderer {
-    Renderer::with_stats(loaded.volume.clone(), loaded.stats.clone())
-        .unwrap_or_else(|| Renderer::new(loaded.volume.clone()))
+/// A connection's renderer over a loaded scan, on the scan's shared pre-processing, with its label volume.
+fn renderer_of(loaded: &Loaded, labels: Option<&Arc<LabelVolume>>) -> Renderer {
+    let r = Renderer::with_stats(loaded.volume.clone(), loaded.stats.clone())
+        .unwrap_or_else(|| Renderer::new(loaded.volume.clone()));
+    match labels {
+        // Placed on this scan's grid: the dimensions agree.
+        Some(l) => r.with_labels(l.clone()).unwrap_or_else(|_| {
+            Renderer::with_stats(loaded.volume.clone(), loaded.stats.clone())
+                .unwrap_or_else(|| Renderer::new(loaded.volume.clone()))
+        }),
+        None => r,
+    }
 }
 
 struct RenderState {
     loaded: Arc<Loaded>,
     renderer: Renderer,
+    /// The label volume on the scan, if any, and its list.
+    labels: Option<(Arc<LabelVolume>, LabelsInfo)>,
     /// The session's render request: transfer function and settings (camera and size come with each view).
     request: RenderRequest,
     tf: TransferFunction,
@@ -311,6 +331,10 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
     Ok(header.pack(&bytes))
 }
 
+fn labels_msg(info: &LabelsInfo) -> Message {
+    text(&ServerMsg::Labels { info: info.clone() })
+}
+
 fn volume_msg(rs: &RenderState) -> Message {
     text(&ServerMsg::Volume {
         info: Box::new(rs.loaded.info.clone()),
@@ -345,13 +369,14 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     }
     let Ok(renderer) = tokio::task::spawn_blocking({
         let l = loaded.clone();
-        move || renderer_of(&l)
+        move || renderer_of(&l, l.labels.as_ref().map(|(v, _)| v))
     })
     .await
     else {
         return;
     };
     let mut rs = RenderState {
+        labels: loaded.labels.clone(),
         loaded,
         renderer,
         request,
@@ -361,6 +386,11 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     };
     if tx.send(volume_msg(&rs)).await.is_err() {
         return;
+    }
+    if let Some((_, info)) = &rs.labels {
+        if tx.send(labels_msg(info)).await.is_err() {
+            return;
+        }
     }
     let mut first_frame = true;
     loop {
@@ -382,7 +412,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                 Ok(loaded) => {
                     let Ok(renderer) = tokio::task::spawn_blocking({
                         let l = loaded.clone();
-                        move || renderer_of(&l)
+                        move || renderer_of(&l, l.labels.as_ref().map(|(v, _)| v))
                     })
                     .await
                     else {
@@ -390,11 +420,45 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                     };
                     rs.tf = default_tf(&loaded);
                     rs.request.tf = rs.tf.clone().into();
+                    // Another scan: the labels of the last are gone (the scan's own, if it has any, stay).
+                    rs.labels = loaded.labels.clone();
+                    if rs.labels.is_none() {
+                        rs.request.labels = None;
+                    }
                     rs.loaded = loaded;
                     rs.renderer = renderer;
                     rs.interactive_cost = None;
                     rs.tf_checked = None;
                     if tx.send(volume_msg(&rs)).await.is_err() {
+                        return;
+                    }
+                    if let Some((_, info)) = &rs.labels {
+                        if tx.send(labels_msg(info)).await.is_err() {
+                            return;
+                        }
+                    }
+                }
+                Err(e) => {
+                    if tx.send(error(e)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+        if let Some(path) = p.labels {
+            match open_labels(&state, &path, &rs.loaded, &tx).await {
+                Ok((labels, info)) => {
+                    let l = rs.loaded.clone();
+                    let Ok((renderer, labels)) = tokio::task::spawn_blocking(move || {
+                        (renderer_of(&l, Some(&labels)), labels)
+                    })
+                    .await
+                    else {
+                        return;
+                    };
+                    rs.renderer = renderer;
+                    rs.labels = Some((labels, info.clone()));
+                    if tx.send(labels_msg(&info)).await.is_err() {
                         return;
                     }
                 }
@@ -458,6 +522,42 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
             return;
         }
     }
+}
+
+/// Loads a segmentation under the root and places it on `loaded`'s scan, sending progress.
+async fn open_labels(
+    state: &Arc<AppState>,
+    rel: &str,
+    loaded: &Arc<Loaded>,
+    tx: &mpsc::Sender<Message>,
+) -> Result<(Arc<LabelVolume>, LabelsInfo), String> {
+    let root = state
+        .root
+        .as_ref()
+        .ok_or_else(|| crate::root::RootError::NoRoot.to_string())?;
+    let canon = root.resolve(rel).map_err(|e| e.to_string())?;
+    let name = root.relative(&canon);
+    let (st, l, txp) = (state.clone(), loaded.clone(), tx.clone());
+    let last = AtomicU64::new(u64::MAX);
+    tokio::task::spawn_blocking(move || {
+        let progress = |done: u64, total: u64| {
+            let pct = done.saturating_mul(100) / total.max(1);
+            if last.swap(pct, Ordering::Relaxed) != pct {
+                let _ = txp.try_send(text(&ServerMsg::Progress {
+                    path: name.clone(),
+                    done,
+                    total,
+                }));
+            }
+        };
+        let labels = st
+            .load_labels(&canon.to_string_lossy(), &l.volume, &progress)
+            .map_err(|e| format!("labels {name}: {e}"))?;
+        let info = LabelsInfo::new(&name, &labels, &[]);
+        Ok((Arc::new(labels), info))
+    })
+    .await
+    .map_err(|_| "loading labels failed".to_string())?
 }
 
 /// Loads a scan under the root (or the phantom for `:demo`), sending progress; shares loaded volumes

@@ -28,7 +28,12 @@ fn issue4_page_rotates_switches_presets_and_edits_opacity_in_chromium() {
     if Command::new("node").arg("--version").output().is_err() {
         return missing("node");
     }
-    let addr = common::server("demo", None);
+    // A root holding a segmentation of the phantom on a coarser grid (placed by world coordinates) for the
+    // page's labels.
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-e2e-root");
+    std::fs::create_dir_all(&root).unwrap();
+    common::write_phantom_labels(&root.join("phantom-labels.nrrd"));
+    let addr = common::server("demo", Some(&root));
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("viewer-e2e");
     let mut child = Command::new("node")
         .arg(e2e.join("e2e.mjs"))

@@ -383,3 +383,80 @@ async fn issue12_warnings_reach_the_status_line() {
     assert_eq!(h.warnings.len(), 2, "{:?}", h.warnings);
     assert!(h.warnings[1].contains("zero opacity"), "{:?}", h.warnings);
 }
+
+/// Issue #14: a segmentation opened under the root over the scan shown: its labels listed, placed by world
+/// coordinates (the TotalSegmentator NIfTI over its JPEG 2000 DICOM series), shown as the request says; a file
+/// that is no segmentation is an error naming it, and the connection goes on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue14_opens_a_label_volume_over_the_scan() {
+    let Some(data) = brickcast_testing::data_dir() else {
+        return;
+    };
+    let mut ws = connected_under(&data).await;
+    // Labels before any frame asked for them: no label volume yet.
+    send(
+        &mut ws,
+        json!({"type": "settings", "request": {"labels": {"display": "surfaces"}}}),
+    )
+    .await;
+    send(&mut ws, view(1, 0.0, 64, false)).await;
+    let (e, _) = until_text(&mut ws, "error").await;
+    assert!(
+        e["message"].as_str().unwrap().contains("no label volume"),
+        "{e}"
+    );
+    send(
+        &mut ws,
+        json!({"type": "settings", "request": {"labels": null}}),
+    )
+    .await;
+    send(
+        &mut ws,
+        json!({"type": "open", "path": "totalseg-ct-dicom-seg/dicom"}),
+    )
+    .await;
+    until_text(&mut ws, "volume").await;
+    send(&mut ws, view(2, 0.0, 96, false)).await;
+    let (plain, _, _) = until_frame(&mut ws, 2).await;
+    send(
+        &mut ws,
+        json!({"type": "labels", "path": "totalseg-ct-dicom-seg/example_seg_dicom.nii.gz"}),
+    )
+    .await;
+    let (l, _) = until_text(&mut ws, "labels").await;
+    let labels = l["info"]["labels"].as_array().unwrap();
+    assert_eq!(labels.len(), 31, "{l}");
+    assert!(labels.iter().all(|x| x["voxels"].as_u64().unwrap() > 0));
+    assert_eq!(
+        l["info"]["name"],
+        "totalseg-ct-dicom-seg/example_seg_dicom.nii.gz"
+    );
+    send(
+        &mut ws,
+        json!({"type": "settings", "request": {"labels": {"display": "surfaces"}}}),
+    )
+    .await;
+    send(&mut ws, view(3, 0.0, 96, false)).await;
+    let (surf, _, _) = until_frame(&mut ws, 3).await;
+    assert!(surf.counters.samples_visible > 0);
+    assert_ne!(
+        surf.counters.samples_taken, plain.counters.samples_taken,
+        "the surfaces frame is the scan's"
+    );
+    // A CT is no segmentation: thousands of distinct values.
+    send(
+        &mut ws,
+        json!({"type": "labels", "path": "vtk-headsq-raw/quarter.nhdr"}),
+    )
+    .await;
+    let (e, _) = until_text(&mut ws, "error").await;
+    let m = e["message"].as_str().unwrap();
+    assert!(
+        m.contains("labels vtk-headsq-raw") && !m.contains(&*data.to_string_lossy()),
+        "{m}"
+    );
+    // The labels placed before still show.
+    send(&mut ws, view(4, 0.0, 96, false)).await;
+    let (again, _, _) = until_frame(&mut ws, 4).await;
+    assert_eq!(again.counters.samples_taken, surf.counters.samples_taken);
+}

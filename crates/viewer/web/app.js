@@ -17,7 +17,9 @@ let fitZoom = 1;          // display pixels per voxel of the last frame (to star
 let presets = [];
 // The render request's settings the page edits (the server's RenderRequest field names).
 let settings = { shading: true, gradient: 'neumann', step: 0.5, classification: 'post', isa: 'auto',
-  mode: 'composite', window: null, iso: null, jitter: 0, crop: null, clip: [] };
+  mode: 'composite', window: null, iso: null, jitter: 0, crop: null, clip: [], labels: null };
+// The label volume's labels ({value, name, voxels, color: [r, g, b], opacity, visible}); [] for none.
+let labelItems = [];
 let shadingCoef = { ambient: 0.15, diffuse: 0.75, specular: 0.3, shininess: 24, min_gradient: 0 };
 let gradOpacity = [];     // [magnitude (data units per mm), factor] points; [] for none
 let points = [];          // editor points: {x (data units), a, r, g, b}
@@ -52,7 +54,7 @@ function onText(m) {
   switch (m.type) {
     case 'hello':
       presets = m.presets;
-      for (const k of Object.keys(settings)) settings[k] = m.request[k];
+      for (const k of Object.keys(settings)) settings[k] = m.request[k] ?? null;
       for (const o of $('isa').options) o.disabled = !m.isas.includes(o.value);
       $('preset').innerHTML = presets.map((p) => `<option>${p.name}</option>`).join('') +
         '<option value="">(edited)</option>';
@@ -70,12 +72,15 @@ function onText(m) {
       $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
       showInfo(m.info);
       $('load-progress').hidden = true;
+      // A new scan comes without labels (the server sends its own, if it has any, next).
+      labelItems = []; settings.labels = null; $('labels-section').hidden = true;
       setTf(m.tf);
       resetView();
       // The iso value, window, crop box and clip plane are the new scan's (fractions of it, or its defaults).
       if ($('crop-on').checked || $('clip-on').checked || $('mode').value !== 'composite') settingsChanged();
       break;
     case 'listing': showListing(m); break;
+    case 'labels': showLabels(m.info); break;
     case 'progress': {
       const p = $('load-progress');
       p.hidden = false; p.max = Math.max(1, m.total); p.value = m.done;
@@ -538,6 +543,52 @@ function clipRequest() {
   }
   return [{ normal: n, d: lo + Number($('clip-pos').value) * (hi - lo) }];
 }
+// ---- labels ----------------------------------------------------------------------------------------
+
+function showLabels(info) {
+  $('load-progress').hidden = true;
+  labelItems = info.labels.map((l) => ({ ...l, visible: true }));
+  $('labels-name').textContent = `${info.name}: ${labelItems.length} labels`;
+  const ul = $('label-list');
+  ul.innerHTML = '';
+  for (const l of labelItems) {
+    const li = document.createElement('li');
+    const on = document.createElement('input');
+    on.type = 'checkbox'; on.checked = true; on.id = `label-${l.value}`;
+    on.addEventListener('change', () => { l.visible = on.checked; settingsChanged(); });
+    const col = document.createElement('input');
+    col.type = 'color'; col.id = `label-color-${l.value}`;
+    col.value = hex({ r: l.color[0], g: l.color[1], b: l.color[2] });
+    col.addEventListener('change', () => {
+      const v = col.value;
+      l.color = [1, 3, 5].map((i) => parseInt(v.slice(i, i + 2), 16) / 255);
+      settingsChanged();
+    });
+    const name = document.createElement('label');
+    name.htmlFor = on.id;
+    name.textContent = `${l.value}${l.name ? ' ' + l.name : ''} (${l.voxels} voxels)`;
+    li.append(on, col, name);
+    ul.appendChild(li);
+  }
+  $('labels-section').hidden = false;
+  $('labels-on').checked = true;
+  settingsChanged();
+}
+// The request's `labels`: how the label volume shows; null when off, without labels, or in a mode that
+// does not composite.
+function labelsRequest() {
+  if (!labelItems.length || !$('labels-on').checked || $('mode').value !== 'composite') return null;
+  return { display: $('label-display').value,
+    table: labelItems.map((l) => ({ value: l.value, color: l.color, opacity: l.opacity, visible: l.visible })) };
+}
+function setAllLabels(visible) {
+  for (const l of labelItems) { l.visible = visible; $(`label-${l.value}`).checked = visible; }
+  settingsChanged();
+}
+$('labels-all').addEventListener('click', () => setAllLabels(true));
+$('labels-none').addEventListener('click', () => setAllLabels(false));
+['labels-on', 'label-display'].forEach((id) => $(id).addEventListener('change', settingsChanged));
+
 function settingsChanged() {
   const step = Number($('step').value);
   const level = Number($('proj-level').value), width = Number($('proj-width').value);
@@ -545,7 +596,8 @@ function settingsChanged() {
     step: Number.isFinite(step) ? step : 0.5, classification: $('classification').value, isa: $('isa').value,
     mode: $('mode').value, iso: Number.isFinite(Number($('iso').value)) && $('iso').value !== '' ? Number($('iso').value) : 0,
     jitter: $('jitter').checked ? 0 : null, crop: cropRequest(), clip: clipRequest(),
-    window: $('proj-grey').checked ? { level: Number.isFinite(level) ? level : 0, width: Number.isFinite(width) ? width : 1 } : null };
+    window: $('proj-grey').checked ? { level: Number.isFinite(level) ? level : 0, width: Number.isFinite(width) ? width : 1 } : null,
+    labels: labelsRequest() };
   showModeControls();
   // The server checks every value (RenderRequest::validate) and answers an error for one out of range.
   send({ type: 'settings', request: settings });
@@ -594,11 +646,14 @@ function openScan(path) {
   $('error').textContent = '';
   $('open-panel').hidden = true;
   const p = $('load-progress'); p.hidden = false; p.value = 0;
-  send({ type: 'open', path });
+  // A segmentation opens over the scan shown; anything else replaces it.
+  if ($('open-as-labels').checked && path !== ':demo') send({ type: 'labels', path });
+  else send({ type: 'open', path });
 }
 
 // For tests: nothing requested or in flight, and the opacity points in page coordinates.
 stats.settings = () => settings;
+stats.labels = () => labelItems.map((l) => ({ ...l }));
 stats.camera = () => ({ ...cam });
 stats.tf = () => currentTf();
 stats.idle = () => sentAt.size === 0 && wantInteractive === null && !drag && tfDrag < 0;

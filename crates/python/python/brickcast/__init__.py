@@ -32,7 +32,7 @@ from ._errors import (
     ReadError,
     ResourceError,
 )
-from ._native import TransferFunction, Volume
+from ._native import LabelMap, TransferFunction, Volume
 
 __all__ = [
     "BrickcastWarning",
@@ -40,6 +40,7 @@ __all__ = [
     "Image",
     "InvalidArray",
     "InvalidRequest",
+    "LabelMap",
     "ReadError",
     "Renderer",
     "ResourceError",
@@ -47,6 +48,7 @@ __all__ = [
     "Volume",
     "default_request",
     "load",
+    "load_labels",
     "presets",
     "render",
     "view",
@@ -131,6 +133,70 @@ def load(
         progress=cb,
         **kw,
     )
+
+
+
+def load_labels(source: Union[str, "os.PathLike[str]", Volume], volume: Volume, **load_options: Any) -> LabelMap:
+    """Places a segmentation (integer labels: ``.nii.gz``, NRRD, MetaImage, DICOM; a path, read with
+    ``brickcast.load(source, **load_options)``, or a ``Volume``) on ``volume`` by world coordinates: each voxel
+    of ``volume`` holds the label of the segmentation's voxel nearest to it (labels are never interpolated).
+    Show it with ``render(volume, labels=the_map, label_display="color" | "mask" | "surfaces")``.
+
+    Raises ``InvalidArray`` when the values are not labels (whole numbers >= 0, at most 255 distinct besides
+    0) or none lies inside ``volume``, ``ReadError`` when the file cannot be read.
+    """
+    labels = source if isinstance(source, Volume) else load(source, **load_options)
+    return _native.place_labels(volume, labels)
+
+
+_LABEL_KEYS = ("label_display", "label_colors", "show_labels", "hide_labels")
+
+
+def _label_table(colors: Any) -> list:
+    """``label_colors`` as the request's label table: a table file (JSON or a 3D Slicer colour table), a list
+    of the request's entries, or a dict ``{value: (r, g, b)}`` / ``{value: {"color": .., "opacity": ..}}``."""
+    if isinstance(colors, (str, os.PathLike)):
+        return json.loads(_native.read_label_table(os.fspath(colors)))
+    if isinstance(colors, Mapping):
+        table = []
+        for value, look in colors.items():
+            e = dict(look) if isinstance(look, Mapping) else {"color": [float(c) for c in look]}
+            e["value"] = _count("label value", value)
+            table.append(e)
+        return table
+    try:
+        return [dict(e) for e in colors]
+    except (TypeError, ValueError):
+        raise InvalidRequest("label_colors %r is not a table file, a list of entries or a dict" % (colors,)) from None
+
+
+def _labels(settings: Dict[str, Any], base: Optional[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
+    """The request's ``labels`` from the label keywords (removed from ``settings``) over ``base``'s; ``None``
+    to leave ``base``'s as it is."""
+    given = {k: settings.pop(k) for k in _LABEL_KEYS if settings.get(k) is not None}
+    for k in _LABEL_KEYS:
+        settings.pop(k, None)
+    if not given:
+        return None
+    old = (base or {}).get("labels") or {}
+    lab: Dict[str, Any] = {"display": old.get("display", "color"), "table": [dict(e) for e in old.get("table", [])]}
+    if old.get("hide_others"):
+        lab["hide_others"] = True
+    if "label_display" in given:
+        lab["display"] = given["label_display"]
+    if "label_colors" in given:
+        lab["table"] = _label_table(given["label_colors"])
+    by_value = {e["value"]: e for e in lab["table"]}
+    for key, visible in (("show_labels", True), ("hide_labels", False)):
+        for v in given.get(key, ()):
+            v = _count(key, v)
+            e = by_value.setdefault(v, {"value": v})
+            if e not in lab["table"]:
+                lab["table"].append(e)
+            e["visible"] = visible
+    if "show_labels" in given:
+        lab["hide_others"] = True
+    return lab
 
 
 class Image(np.ndarray):
@@ -278,6 +344,16 @@ def _check_finite(key: str, value: Any) -> None:
 def _request(volume: Volume, tf: Any, settings: Mapping[str, Any], base: Optional[Mapping[str, Any]] = None) -> str:
     """The render request's JSON for ``settings`` over ``base`` (a request dict; default: the defaults)."""
     req: Dict[str, Any] = json.loads(json.dumps(dict(base))) if base else {}
+    settings = dict(settings)
+    lab = _labels(settings, base)
+    shown = settings.pop("labels", None)
+    if shown is False:
+        req.pop("labels", None)
+    elif lab is not None:
+        req["labels"] = lab
+    elif shown is not None and "labels" not in req:
+        # Labels given without a look: coloured by label, the default palette.
+        req["labels"] = {"display": "color", "table": []}
     camera: Dict[str, Any] = dict(req.get("camera", {}))
     shading: Dict[str, Any] = {}
     opacity = clim = None
@@ -433,6 +509,11 @@ def render(
     diffuse: Optional[float] = None,
     specular: Optional[float] = None,
     specular_power: Optional[float] = None,
+    labels: Optional[LabelMap] = None,
+    label_display: Optional[str] = None,
+    label_colors: Any = None,
+    show_labels: Optional[Sequence[int]] = None,
+    hide_labels: Optional[Sequence[int]] = None,
     request: Optional[Mapping[str, Any]] = None,
     dtype: str = "uint8",
     **settings: Any,
@@ -471,11 +552,19 @@ def render(
         gradient=gradient, shading=shade, classification=classification, mode=blending, window=window, skip=skip,
         gradient_cache=gradient_cache, isa=isa, threads=threads, ert=ert, jitter=jitter, reference=reference,
         tile=tile, opacity=opacity, clim=clim, ambient=ambient, diffuse=diffuse, specular=specular,
-        specular_power=specular_power,
+        specular_power=specular_power, labels=labels, label_display=label_display, label_colors=label_colors,
+        show_labels=show_labels, hide_labels=hide_labels,
     )
     s.update(settings)
     req = _request(volume, tf, s, request)
-    array, meta = volume._render(req, dtype)
+    if labels is not None:
+        if not isinstance(labels, LabelMap):
+            raise InvalidRequest("labels %r is not a LabelMap (brickcast.load_labels)" % (labels,))
+        if labels.volume is not volume:
+            raise InvalidRequest("the labels are placed on another volume: load_labels(source, this_volume)")
+        array, meta = labels._render(req, dtype)
+    else:
+        array, meta = volume._render(req, dtype)
     return _image(array, meta, req)
 
 
@@ -488,9 +577,17 @@ class Renderer:
 
     def __init__(self, volume: Volume, tf: Optional[TfLike] = None, **settings: Any) -> None:
         self.volume = volume
+        labels = settings.get("labels")
+        if labels is not None and labels is not False:
+            if not isinstance(labels, LabelMap):
+                raise InvalidRequest("labels %r is not a LabelMap (brickcast.load_labels)" % (labels,))
+            if labels.volume is not volume:
+                raise InvalidRequest("the labels are placed on another volume: load_labels(source, this_volume)")
+        else:
+            labels = None
         # Checked now: a refused setting is an error here, not at the first frame.
         self._base = json.loads(_request(volume, tf, settings))
-        self._native = _native.Renderer(volume)
+        self._native = _native.Renderer(volume, labels)
 
     @property
     def request(self) -> Dict[str, Any]:

@@ -101,6 +101,9 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
                 sample::color_pre(s, k.lut, &v, &f, val, m)
             }
         };
+        if let Some(lab) = k.labels {
+            rgb = label_lanes(s, lab, bp.base, buf, i, n, rgb);
+        }
         if let Some((lsh, spec)) = &lanes_shade {
             let g = match GC {
                 GC_BRICK => {
@@ -126,6 +129,34 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
         s.f_store(rgb[2], &mut buf.b[i..]);
         i += n;
     }
+}
+
+/// The labels of samples `i .. i + n` of `buf`: per lane, [`crate::labels::LabelLook::sample`] (the
+/// reference's scalar code), which lowers `buf.alpha` and returns the colours.
+#[inline(always)]
+fn label_lanes<S: Simd>(
+    s: S,
+    lab: &crate::labels::LabelLook,
+    base: [i32; 3],
+    buf: &mut Samples,
+    i: usize,
+    n: usize,
+    rgb: [S::F; 3],
+) -> [S::F; 3] {
+    let mut lr = [s.f_lanes(rgb[0]), s.f_lanes(rgb[1]), s.f_lanes(rgb[2])];
+    for j in 0..n {
+        let e = i + j;
+        let key = buf.key[e];
+        let c = [key & 31, (key >> 5) & 31, (key >> 10) & 31];
+        let c = [base[0] + c[0], base[1] + c[1], base[2] + c[2]];
+        let f = [buf.fx[e], buf.fy[e], buf.fz[e]];
+        let (col, a) = lab.sample(c, f, [lr[0][j], lr[1][j], lr[2][j]], buf.alpha[e]);
+        lr[0][j] = col[0];
+        lr[1][j] = col[1];
+        lr[2][j] = col[2];
+        buf.alpha[e] = a;
+    }
+    [s.f_load(&lr[0]), s.f_load(&lr[1]), s.f_load(&lr[2])]
 }
 
 /// Gradients with the per-cell cache: a sample whose ray's last shaded sample lay in the same cell reuses that

@@ -26,6 +26,42 @@ pub fn server(demo: &str, root: Option<&Path>) -> SocketAddr {
     brickcast_viewer::spawn("127.0.0.1:0".parse().unwrap(), state).unwrap()
 }
 
+/// Writes a segmentation of the phantom (any size: it covers the same box) on a 64³ grid to `path`: label 1
+/// the patient's right half, 2 a ball at the centre, 3 the top eighth.
+pub fn write_phantom_labels(path: &Path) {
+    let d = [64usize; 3];
+    let mut b = brickcast_volume::BrickedVolumeBuilder::new(d, u64::MAX).unwrap();
+    b.fill_slices::<(), _>(|w| {
+        for y in 0..d[1] {
+            for x in 0..d[0] {
+                let r2 = [x, y, w.z]
+                    .iter()
+                    .map(|&v| (v as f64 - 31.5).powi(2))
+                    .sum::<f64>();
+                w.values[y * d[0] + x] = if r2 < 144.0 {
+                    2
+                } else if w.z >= 56 {
+                    3
+                } else if x < 32 {
+                    1
+                } else {
+                    0
+                };
+            }
+        }
+        Ok(())
+    })
+    .unwrap();
+    let vol = brickcast_volume::Volume::new(
+        b.finish(),
+        brickcast_formats::phantom::spacing(d),
+        brickcast_formats::phantom::world_from_voxel(d),
+        brickcast_volume::ValueEncoding::identity(),
+    )
+    .unwrap();
+    brickcast_formats::write(&vol, path).unwrap();
+}
+
 /// A connection to a server over a small phantom with `root` to open scans from, past its first volume message.
 pub async fn connected_under(root: &Path) -> Ws {
     let mut ws = connect(server("demo:32x32x32", Some(root))).await;
