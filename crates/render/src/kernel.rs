@@ -311,6 +311,15 @@ impl Kernel<'_> {
         }
     }
 
+    /// True when the frame's labels hide every sample of brick `b` (skipped as a transparent brick is).
+    #[inline(always)]
+    pub fn labels_hide(&self, b: usize) -> bool {
+        match self.labels {
+            Some(l) => l.brick_hidden(b),
+            None => false,
+        }
+    }
+
     /// Stored values at the cell's eight corners; corner `i` is offset `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
     #[inline(always)]
     pub fn corners(&self, c: [i32; 3]) -> [u16; 8] {

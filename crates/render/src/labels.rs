@@ -229,6 +229,9 @@ pub struct LabelVolume {
     slots: Vec<u8>,
     values: Vec<u32>,
     counts: Vec<u64>,
+    /// Per brick of the scan's layout, the slots its samples may look up (the brick's voxels and the next
+    /// voxel on each high side, which its cells' corners reach): a bit per slot.
+    bricks: Vec<[u64; 4]>,
 }
 
 impl LabelVolume {
@@ -363,11 +366,13 @@ impl LabelVolume {
                     a
                 },
             );
+        let bricks = brick_slots(dims, &slots);
         Self {
             dims,
             slots,
             values,
             counts,
+            bricks,
         }
     }
 
@@ -387,9 +392,9 @@ impl LabelVolume {
         self.values[self.slots[(p[2] * d[1] + p[1]) * d[0] + p[0]] as usize]
     }
 
-    /// Bytes of the placed labels (a byte per voxel of the scan).
+    /// Bytes of the placed labels: a byte per voxel of the scan, and 32 per brick for the labels each holds.
     pub fn bytes(&self) -> u64 {
-        self.slots.len() as u64 + (self.values.len() * 12) as u64
+        self.slots.len() as u64 + (self.values.len() * 12) as u64 + (self.bricks.len() * 32) as u64
     }
 
     /// The indicator volume of the labels `show` keeps: stored 1000 where the voxel's label shows, 0
@@ -435,12 +440,21 @@ impl LabelVolume {
                 color[s] = Some(style.color(v));
             }
         }
+        // A brick none of whose labels shows holds no visible sample: it is skipped like a transparent one.
+        let hidden = self
+            .bricks
+            .iter()
+            .map(|set| {
+                !(0..self.values.len()).any(|s| set[s >> 6] >> (s & 63) & 1 == 1 && factor[s] > 0.0)
+            })
+            .collect();
         LabelLook {
             slots: &self.slots,
             dims: self.dims.map(|d| d as i32),
             factor,
             color,
             surfaces: style.display == LabelDisplay::Surfaces,
+            hidden,
         }
     }
 
@@ -452,6 +466,34 @@ impl LabelVolume {
             .map(|(s, &v)| s > 0 && style.visible(v))
             .collect()
     }
+}
+
+/// Per brick of a volume of `dims`, the set of slots among its voxels and the next voxel on each high side.
+fn brick_slots(dims: [usize; 3], slots: &[u8]) -> Vec<[u64; 4]> {
+    use brickcast_volume::BRICK;
+    let counts = dims.map(|d| d.div_ceil(BRICK));
+    (0..counts[0] * counts[1] * counts[2])
+        .into_par_iter()
+        .map(|b| {
+            let c = [
+                b % counts[0],
+                (b / counts[0]) % counts[1],
+                b / (counts[0] * counts[1]),
+            ];
+            let lo = c.map(|c| c * BRICK);
+            let hi: [usize; 3] = std::array::from_fn(|i| (lo[i] + BRICK + 1).min(dims[i]));
+            let mut set = [0u64; 4];
+            for z in lo[2]..hi[2] {
+                for y in lo[1]..hi[1] {
+                    let row = (z * dims[1] + y) * dims[0];
+                    for &s in &slots[row + lo[0]..row + hi[0]] {
+                        set[(s >> 6) as usize] |= 1 << (s & 63);
+                    }
+                }
+            }
+            set
+        })
+        .collect()
 }
 
 /// The indicator volume's value inside shown labels (stored units; its isosurface is at half of it).
@@ -500,9 +542,17 @@ pub(crate) struct LabelLook<'a> {
     color: [Option<[f32; 3]>; 256],
     /// Surfaces: the colour of a hit is the heaviest shown corner's.
     surfaces: bool,
+    /// Per brick: no label of it shows (every sample's opacity factor is 0).
+    hidden: Vec<bool>,
 }
 
 impl LabelLook<'_> {
+    /// True when no sample of brick `b` shows under the labels.
+    #[inline(always)]
+    pub fn brick_hidden(&self, b: usize) -> bool {
+        self.hidden[b]
+    }
+
     #[inline(always)]
     fn slot(&self, c: [i32; 3], corner: usize) -> usize {
         // Corners past the last voxel (weight 0 there) read the last voxel, as the bricks' padding does.

@@ -544,6 +544,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                     counts,
                     req.skip,
                     clipper.as_ref(),
+                    labels,
                 )
             })?;
             let frame = cast::FramePlan {

@@ -20,13 +20,15 @@ pub(crate) struct Plan {
 }
 
 /// Plans a frame of `camera` over bricks classified by `class` (a volume of `counts` bricks), on the current
-/// thread pool. Bricks that `clip` removes are culled whatever the skipping (no ray samples them).
+/// thread pool. Bricks that `clip` removes are culled whatever the skipping (no ray samples them); with
+/// skipping, so are bricks whose `labels` all hide.
 pub(crate) fn plan(
     camera: &dyn CameraModel,
     class: &Classification,
     counts: [usize; 3],
     skip: Skip,
     clip: Option<&Clipper>,
+    labels: Option<&crate::labels::LabelLook>,
 ) -> Plan {
     let skip_bricks = skip != Skip::None;
     let coords = |b: usize| {
@@ -40,6 +42,8 @@ pub(crate) fn plan(
         .brick_order(counts)
         .into_iter()
         .filter(|&b| !skip_bricks || class.brick_visible(b as usize))
+        // Bricks whose labels all hide are as transparent (the march jumps them alike).
+        .filter(|&b| !skip_bricks || labels.is_none_or(|l| !l.brick_hidden(b as usize)))
         .filter(|&b| clip.is_none_or(|c| !c.culls(coords(b as usize))))
         .filter_map(|b| {
             let r = camera.brick_pixels(b as usize, counts);

@@ -325,6 +325,27 @@ fn check_volume(name: &str, vol: &Volume, labels: LabelVolume) {
             reference.image.pixels.iter().any(|p| p[3] > 0.0),
             "{name} case {ci}: an empty image"
         );
+        if base.labels.as_ref().unwrap().display == LabelDisplay::Mask {
+            // Bricks whose labels all hide are skipped as transparent ones are.
+            let count = |labels| {
+                r.render(&RenderRequest {
+                    labels,
+                    ..base.clone()
+                })
+                .unwrap()
+                .counters
+            };
+            let (masked, unmasked) = (count(base.labels.clone()), count(None));
+            // (Skipped before the first projected node or in transparent bricks: hidden bricks project no
+            // node either.)
+            let skipped = |c: brickcast_render::Counters| c.skipped_brick + c.skipped_projection;
+            assert!(
+                skipped(masked) > skipped(unmasked),
+                "{name} case {ci}: {} vs {} samples skipped",
+                skipped(masked),
+                skipped(unmasked)
+            );
+        }
         combos += assert_accelerated_match(
             &r,
             &base,

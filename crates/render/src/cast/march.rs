@@ -323,7 +323,7 @@ fn enter<const SKIP: u8>(
         if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
             if SKIP >= SKIP_BRICKS {
                 let b = k.bricks.brick_of(cell);
-                if !class.brick_visible(b) || k.settled(b, &ray.proj) {
+                if !class.brick_visible(b) || k.settled(b, &ray.proj) || k.labels_hide(b) {
                     c.skipped_brick += jump(k, r, &mut at, cell, BRICK_SHIFT as u32);
                     c.jumps[0] += 1;
                     continue;
