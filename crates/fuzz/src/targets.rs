@@ -177,7 +177,9 @@ impl Context {
                 threads: Some(1),
                 ..Default::default()
             },
-            ClientMsg::List { .. } | ClientMsg::Open { .. } => return Outcome::Accepted,
+            ClientMsg::List { .. } | ClientMsg::Open { .. } | ClientMsg::Labels { .. } => {
+                return Outcome::Accepted
+            }
         };
         match r.render(&req) {
             Ok(_) => Outcome::Accepted,

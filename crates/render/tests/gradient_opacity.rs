@@ -7,11 +7,9 @@ mod common;
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::tf::Units;
-use brickcast_render::{
-    Camera, GradientCache, Projection, RenderRequest, Renderer, TfSpec, TransferFunction,
-};
+use brickcast_render::{Camera, Projection, RenderRequest, Renderer, TfSpec, TransferFunction};
 use brickcast_volume::Volume;
-use common::{assert_accelerated_match, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan, EVERY_CACHE};
 
 fn with_gradient(tf: &str, points: &[[f64; 2]], min_gradient: f32) -> TfSpec {
     let mut t = TransferFunction::preset(tf).unwrap();
@@ -84,11 +82,7 @@ fn check_volume(name: &str, vol: &Volume) {
             &r,
             &base,
             &reference.image,
-            &[
-                (GradientCache::Brick, 2),
-                (GradientCache::Cell, 1),
-                (GradientCache::None, 2),
-            ],
+            &EVERY_CACHE,
             &format!("{name} case {ci}"),
         );
     }

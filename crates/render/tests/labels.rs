@@ -6,11 +6,11 @@ mod common;
 
 use brickcast_accel::ClassifyMode;
 use brickcast_render::{
-    Camera, GradientCache, LabelDisplay, LabelEntry, LabelError, LabelVolume, Labels, Projection,
-    RenderError, RenderRequest, Renderer, RequestError, TfSpec,
+    Camera, LabelDisplay, LabelEntry, LabelError, LabelVolume, Labels, Projection, RenderError,
+    RenderRequest, Renderer, RequestError, TfSpec,
 };
 use brickcast_volume::{BrickedVolumeBuilder, Mat4, ValueEncoding, Volume};
-use common::{assert_accelerated_match, phantom, scan};
+use common::{assert_accelerated_match, phantom, scan, EVERY_CACHE};
 use std::sync::Arc;
 
 /// A volume of `dims` with geometry `world_from_voxel` and stored values `f(x, y, z)`.
@@ -76,7 +76,11 @@ fn issue14_a_flipped_label_volume_is_placed_by_world_coordinates() {
     );
     let placed = LabelVolume::place(&scan, &coarse).unwrap();
     for x in 0..d[0] {
-        let want = if x <= 18 { (x as u32 + 1) / 2 + 1 } else { 0 };
+        let want = if x <= 18 {
+            (x as u32).div_ceil(2) + 1
+        } else {
+            0
+        };
         assert_eq!(placed.label_at([x, 3, 3]), want, "x = {x}");
     }
     // z beyond the coarse grid's last voxel centre (18 mm) plus half a voxel: background.
@@ -350,11 +354,7 @@ fn check_volume(name: &str, vol: &Volume, labels: LabelVolume) {
             &r,
             &base,
             &reference.image,
-            &[
-                (GradientCache::Brick, 2),
-                (GradientCache::Cell, 1),
-                (GradientCache::None, 2),
-            ],
+            &EVERY_CACHE,
             &format!("{name} case {ci}"),
         );
     }

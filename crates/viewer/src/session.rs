@@ -524,6 +524,22 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
     }
 }
 
+/// A loader's progress callback that sends `path`'s progress to the client: about 100 updates per load,
+/// dropped when the client is slow.
+fn progress_to(tx: mpsc::Sender<Message>, path: String) -> impl Fn(u64, u64) + Send + Sync {
+    let last = AtomicU64::new(u64::MAX);
+    move |done: u64, total: u64| {
+        let pct = done.saturating_mul(100) / total.max(1);
+        if last.swap(pct, Ordering::Relaxed) != pct {
+            let _ = tx.try_send(text(&ServerMsg::Progress {
+                path: path.clone(),
+                done,
+                total,
+            }));
+        }
+    }
+}
+
 /// Loads a segmentation under the root and places it on `loaded`'s scan, sending progress.
 async fn open_labels(
     state: &Arc<AppState>,
@@ -537,19 +553,9 @@ async fn open_labels(
         .ok_or_else(|| crate::root::RootError::NoRoot.to_string())?;
     let canon = root.resolve(rel).map_err(|e| e.to_string())?;
     let name = root.relative(&canon);
-    let (st, l, txp) = (state.clone(), loaded.clone(), tx.clone());
-    let last = AtomicU64::new(u64::MAX);
+    let (st, l) = (state.clone(), loaded.clone());
+    let progress = progress_to(tx.clone(), name.clone());
     tokio::task::spawn_blocking(move || {
-        let progress = |done: u64, total: u64| {
-            let pct = done.saturating_mul(100) / total.max(1);
-            if last.swap(pct, Ordering::Relaxed) != pct {
-                let _ = txp.try_send(text(&ServerMsg::Progress {
-                    path: name.clone(),
-                    done,
-                    total,
-                }));
-            }
-        };
         let labels = st
             .load_labels(&canon.to_string_lossy(), &l.volume, &progress)
             .map_err(|e| format!("labels {name}: {e}"))?;
@@ -581,23 +587,8 @@ async fn open(
         return Ok(l);
     }
     let st = state.clone();
-    let txp = tx.clone();
-    let shown = name.clone();
-    let last = AtomicU64::new(u64::MAX);
-    tokio::task::spawn_blocking(move || {
-        let progress = |done: u64, total: u64| {
-            // About 100 updates per load; dropped when the client is slow.
-            let pct = done.saturating_mul(100) / total.max(1);
-            if last.swap(pct, Ordering::Relaxed) != pct {
-                let _ = txp.try_send(text(&ServerMsg::Progress {
-                    path: shown.clone(),
-                    done,
-                    total,
-                }));
-            }
-        };
-        st.load(&input, &name, &progress)
-    })
-    .await
-    .map_err(|_| "loading failed".to_string())?
+    let progress = progress_to(tx.clone(), name.clone());
+    tokio::task::spawn_blocking(move || st.load(&input, &name, &progress))
+        .await
+        .map_err(|_| "loading failed".to_string())?
 }

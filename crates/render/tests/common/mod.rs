@@ -40,6 +40,14 @@ pub fn phantom(n: usize) -> Volume {
         .expect("phantom")
 }
 
+/// Every gradient cache, on 1 and 2 threads: the `caches` of [`assert_accelerated_match`] for a feature
+/// that the shading stage sees.
+pub const EVERY_CACHE: [(GradientCache, usize); 3] = [
+    (GradientCache::Brick, 2),
+    (GradientCache::Cell, 1),
+    (GradientCache::None, 2),
+];
+
 /// Renders `base` with every instruction set of this CPU, every skip mode and each `(gradient cache, threads)`
 /// of `caches`, and asserts each frame equals `reference` bit for bit (`what` names the case in a failure);
 /// returns how many frames it compared.
