@@ -422,6 +422,12 @@ impl ViewArgs {
             Some(p) => brickcast_render::labels::read_table(p)?,
             None => Vec::new(),
         };
+        if !self.show_labels.is_empty() {
+            // Only the labels named show, whatever the table says of the others.
+            for e in &mut table {
+                e.visible = false;
+            }
+        }
         let changes = self.show_labels.iter().map(|&v| (v, true));
         for (v, visible) in changes.chain(self.hide_labels.iter().map(|&v| (v, false))) {
             match table.iter_mut().find(|e| e.value == v) {

@@ -52,7 +52,9 @@ pub fn request(py: Python<'_>, e: &brickcast_render::RequestError) -> PyErr {
 /// A frame that could not be rendered.
 pub fn render(py: Python<'_>, e: &brickcast_render::RenderError) -> PyErr {
     let kind = match e {
-        brickcast_render::RenderError::Request(_) => ErrorKind::InvalidRequest,
+        brickcast_render::RenderError::Request(_) | brickcast_render::RenderError::NoLabels => {
+            ErrorKind::InvalidRequest
+        }
         brickcast_render::RenderError::Threads { .. } => ErrorKind::Os,
         _ => ErrorKind::Error,
     };

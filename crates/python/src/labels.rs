@@ -20,6 +20,11 @@ pub struct PyLabelMap {
 }
 
 impl PyLabelMap {
+    /// The voxels of the scan the labels are placed on.
+    pub fn scan_volume(&self) -> Arc<Volume> {
+        self.scan.get().volume.clone()
+    }
+
     /// A renderer of the scan with these labels.
     pub fn renderer(&self, py: Python<'_>) -> Renderer<Arc<Volume>> {
         let v = self.scan.get();
@@ -71,7 +76,7 @@ impl PyLabelMap {
             for z in 0..d[2] {
                 for y in 0..d[1] {
                     for x in 0..d[0] {
-                        v.push(self.labels.label_at([x, y, z]));
+                        v.push(self.labels.label_at([x, y, z]).unwrap_or(0));
                     }
                 }
             }
@@ -124,9 +129,13 @@ pub fn place_labels(
     let placed = py
         .detach(|| LabelVolume::place(&v.volume, &l.volume))
         .map_err(|e| {
+            let kind = match e {
+                brickcast_render::LabelError::OutOfMemory { .. } => ErrorKind::Os,
+                _ => ErrorKind::InvalidArray,
+            };
             raise(
                 py,
-                ErrorKind::InvalidArray,
+                kind,
                 format!("labels {}: {}", l.input, crate::errors::chain(&e)),
             )
         })?;

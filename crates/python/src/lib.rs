@@ -42,7 +42,7 @@ impl PyRenderer {
         let renderer = match labels {
             Some(l) => {
                 let l = l.get();
-                if l.labels.dims() != v.volume.dims() {
+                if !Arc::ptr_eq(&l.scan_volume(), &v.volume) {
                     return Err(raise(
                         py,
                         ErrorKind::InvalidRequest,

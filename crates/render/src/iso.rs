@@ -104,9 +104,13 @@ impl Kernel<'_> {
         let hit: [i64; 3] =
             std::array::from_fn(|i| back[i] + (r.d_fix[i] as f64 * t).round() as i64);
         let (hc, hf, _) = self.value_at_fix(hit).or_else(|| self.value_at_fix(p))?;
-        // A label surface takes the colour of the label around the hit.
+        // A label surface takes the colour of the label around the hit (or, where the refined hit lies in a
+        // cell without a shown corner, around this sample, which has one).
         let base = match self.labels {
-            Some(l) => l.surface_color(hc, hf).unwrap_or(s.rgb),
+            Some(l) => match l.surface_color(hc, hf) {
+                Some(rgb) => rgb,
+                None => l.surface_color(c, f).unwrap_or(s.rgb),
+            },
             None => s.rgb,
         };
         let rgb = match &self.shade {

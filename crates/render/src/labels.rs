@@ -386,10 +386,13 @@ impl LabelVolume {
         self.values.iter().copied().zip(self.counts.iter().copied())
     }
 
-    /// The label at voxel `p` of the scan's grid.
-    pub fn label_at(&self, p: [usize; 3]) -> u32 {
+    /// The label at voxel `p` of the scan's grid; `None` outside it.
+    pub fn label_at(&self, p: [usize; 3]) -> Option<u32> {
         let d = self.dims;
-        self.values[self.slots[(p[2] * d[1] + p[1]) * d[0] + p[0]] as usize]
+        if (0..3).any(|i| p[i] >= d[i]) {
+            return None;
+        }
+        Some(self.values[self.slots[(p[2] * d[1] + p[1]) * d[0] + p[0]] as usize])
     }
 
     /// Bytes of the placed labels: a byte per voxel of the scan, and 32 per brick for the labels each holds.
@@ -399,9 +402,9 @@ impl LabelVolume {
 
     /// The indicator volume of the labels `show` keeps: stored 1000 where the voxel's label shows, 0
     /// elsewhere, on `scan`'s geometry (what the `surfaces` display renders an isosurface of at 500).
-    pub(crate) fn indicator(&self, scan: &Volume, show: &[bool]) -> Option<Volume> {
+    pub(crate) fn indicator(&self, scan: &Volume, show: &[bool]) -> Result<Volume, String> {
         let d = self.dims;
-        let mut b = BrickedVolumeBuilder::new(d, u64::MAX).ok()?;
+        let mut b = BrickedVolumeBuilder::new(d, u64::MAX).map_err(|e| e.to_string())?;
         b.fill_slices::<(), _>(|w| {
             let plane = d[0] * d[1];
             let sl = &self.slots[w.z * plane..(w.z + 1) * plane];
@@ -410,14 +413,14 @@ impl LabelVolume {
             }
             Ok(())
         })
-        .ok()?;
+        .map_err(|()| "cannot fill the indicator volume".to_string())?;
         Volume::new(
             b.finish(),
             scan.spacing(),
             *scan.world_from_voxel(),
             ValueEncoding::identity(),
         )
-        .ok()
+        .map_err(|e| e.to_string())
     }
 
     /// The per-slot look of a frame's labels.
@@ -450,7 +453,7 @@ impl LabelVolume {
             .collect();
         LabelLook {
             slots: &self.slots,
-            dims: self.dims.map(|d| d as i32),
+            dims: self.dims,
             factor,
             color,
             surfaces: style.display == LabelDisplay::Surfaces,
@@ -500,7 +503,17 @@ fn brick_slots(dims: [usize; 3], slots: &[u8]) -> Vec<[u64; 4]> {
 pub(crate) const INDICATOR: u16 = 1000;
 
 fn alloc_slots(d: [usize; 3]) -> Result<Vec<u8>, LabelError> {
-    let voxels = (d[0] as u64) * (d[1] as u64) * (d[2] as u64);
+    if d.contains(&0) {
+        return Err(LabelError::Dims { labels: d, scan: d });
+    }
+    let voxels = d
+        .iter()
+        .try_fold(1u64, |a, &n| a.checked_mul(n as u64))
+        .filter(|&v| usize::try_from(v).is_ok())
+        .ok_or(LabelError::OutOfMemory {
+            bytes: u64::MAX,
+            voxels: u64::MAX,
+        })?;
     let mut slots = Vec::new();
     slots
         .try_reserve_exact(voxels as usize)
@@ -512,11 +525,18 @@ fn alloc_slots(d: [usize; 3]) -> Result<Vec<u8>, LabelError> {
     Ok(slots)
 }
 
-/// The label of stored value `s`: its data value, which must be a whole number ≥ 0.
+/// The label of stored value `s`: its data value, which must be a whole number ≥ 0. A float label file is
+/// stored in 16 bits over its range (the readers' quantization, steps of `slope` < 1): its whole numbers
+/// come back within half a step of themselves, and distinct ones stay distinct.
 fn label_value(enc: ValueEncoding, s: u16) -> Result<u32, LabelError> {
     let v = enc.to_value(s as f64);
     let r = v.round();
-    if (v - r).abs() > 1e-6 || r < 0.0 || r > u32::MAX as f64 {
+    let tolerance = if enc.slope.abs() < 1.0 {
+        enc.slope.abs() * 0.5 + 1e-9
+    } else {
+        1e-6
+    };
+    if (v - r).abs() > tolerance || r < 0.0 || r > u32::MAX as f64 {
         return Err(LabelError::NotALabel { value: v });
     }
     Ok(r as u32)
@@ -535,7 +555,7 @@ fn mat4_mul(a: &Mat4, b: &Mat4) -> Mat4 {
 /// A frame's label lookup: the placed slots and each slot's opacity factor and colour.
 pub(crate) struct LabelLook<'a> {
     slots: &'a [u8],
-    dims: [i32; 3],
+    dims: [usize; 3],
     /// Opacity factor per slot (0: hidden).
     factor: [f32; 256],
     /// Colour per slot (`None`: the transfer function's).
@@ -555,10 +575,12 @@ impl LabelLook<'_> {
 
     #[inline(always)]
     fn slot(&self, c: [i32; 3], corner: usize) -> usize {
+        debug_assert!(c.iter().all(|&v| v >= 0));
         // Corners past the last voxel (weight 0 there) read the last voxel, as the bricks' padding does.
-        let p = [0, 1, 2].map(|i| (c[i] + ((corner >> i) & 1) as i32).min(self.dims[i] - 1));
+        let p: [usize; 3] =
+            std::array::from_fn(|i| (c[i] as usize + ((corner >> i) & 1)).min(self.dims[i] - 1));
         let d = self.dims;
-        self.slots[((p[2] * d[1] + p[1]) * d[0] + p[0]) as usize] as usize
+        self.slots[(p[2] * d[1] + p[1]) * d[0] + p[0]] as usize
     }
 
     /// A composited sample's colour and opacity under its label: the label of the cell corner nearest to

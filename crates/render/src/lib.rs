@@ -211,6 +211,12 @@ pub enum RenderError {
     /// The request shows labels, and the renderer has no label volume.
     #[error("`labels`: the request shows labels, but no label volume was given")]
     NoLabels,
+    /// The `surfaces` display's indicator volume of the shown labels could not be made.
+    #[error("`labels`: cannot make the volume of the shown labels: {reason}")]
+    Indicator {
+        /// Why.
+        reason: String,
+    },
     /// A thread pool of the requested size could not be started.
     #[error("cannot start a pool of {threads} threads: {reason}")]
     Threads {
@@ -417,7 +423,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 None => {
                     let vol = labels
                         .indicator(&self.volume, &shown)
-                        .ok_or(RenderError::NoLabels)?;
+                        .map_err(|reason| RenderError::Indicator { reason })?;
                     let r = Arc::new(Renderer::new(Arc::new(vol)));
                     *slot = Some((shown, r.clone()));
                     r

@@ -57,7 +57,7 @@ fn issue14_a_flipped_label_volume_is_placed_by_world_coordinates() {
         for y in 0..d[1] {
             for x in 0..d[0] {
                 let want = if y <= 4 { 5 } else { 0 };
-                assert_eq!(placed.label_at([x, y, z]), want, "({x}, {y}, {z})");
+                assert_eq!(placed.label_at([x, y, z]).unwrap(), want, "({x}, {y}, {z})");
             }
         }
     }
@@ -81,11 +81,40 @@ fn issue14_a_flipped_label_volume_is_placed_by_world_coordinates() {
         } else {
             0
         };
-        assert_eq!(placed.label_at([x, 3, 3]), want, "x = {x}");
+        assert_eq!(placed.label_at([x, 3, 3]).unwrap(), want, "x = {x}");
     }
     // z beyond the coarse grid's last voxel centre (18 mm) plus half a voxel: background.
-    assert_eq!(placed.label_at([4, 3, 19]), 0);
-    assert_eq!(placed.label_at([4, 3, 18]), 3);
+    assert_eq!(placed.label_at([4, 3, 19]).unwrap(), 0);
+    assert_eq!(placed.label_at([40, 0, 0]), None);
+    assert_eq!(placed.label_at([4, 3, 18]).unwrap(), 3);
+}
+
+/// A float label file (as a float32 NIfTI segmentation) is stored in 16 bits over its range, as every
+/// float scan is: its whole numbers come back within half a step, and keep their labels.
+#[test]
+fn issue14_float_label_files_keep_their_labels() {
+    let d = [24, 16, 8];
+    let scan = brickcast_testing::volume_from_fn(d, |_, _, _| 0.0);
+    let slope = 117.0 / 65535.0;
+    let value = |p: [usize; 3]| ((p[0] + p[1] * 24 + p[2] * 7) % 118) as u32;
+    let labels = volume_with(
+        d,
+        Mat4::identity(),
+        ValueEncoding {
+            slope,
+            intercept: 0.0,
+        },
+        |p| (value(p) as f64 / slope).round() as u16,
+    );
+    let placed = LabelVolume::place(&scan, &labels).unwrap();
+    for z in 0..d[2] {
+        for y in 0..d[1] {
+            for x in 0..d[0] {
+                assert_eq!(placed.label_at([x, y, z]), Some(value([x, y, z])));
+            }
+        }
+    }
+    assert_eq!(placed.labels().count(), 118);
 }
 
 #[test]
@@ -171,7 +200,7 @@ fn issue14_totalseg_dicom_labels_land_on_their_ct() {
     for z in 0..d[2] {
         for y in 0..d[1] {
             for x in 0..d[0] {
-                let got = placed.label_at([x, y, z]);
+                let got = placed.label_at([x, y, z]).unwrap();
                 let by_world = seg.bricks().voxel([x, d[1] - 1 - y, z]) as u32;
                 assert_eq!(got, by_world, "({x}, {y}, {z})");
                 labelled += (got != 0) as u64;
@@ -207,7 +236,7 @@ fn issue14_totalseg_nifti_labels_land_on_both_cts() {
         for y in 0..d[1] {
             for x in 0..d[0] {
                 let v = seg.bricks().voxel([x, y, z]) as u32;
-                assert_eq!(on_sm.label_at([x, y, z]), v);
+                assert_eq!(on_sm.label_at([x, y, z]).unwrap(), v);
                 n += (v != 0) as u64;
             }
         }

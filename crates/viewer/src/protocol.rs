@@ -235,6 +235,8 @@ pub struct LabelItem {
     pub color: [f32; 3],
     /// Its opacity factor from a colour table (1 without).
     pub opacity: f32,
+    /// Whether a colour table shows it (true without).
+    pub visible: bool,
 }
 
 impl LabelsInfo {
@@ -259,6 +261,7 @@ impl LabelsInfo {
                     name: style.entry(value).and_then(|e| e.name.clone()),
                     color: style.color(value),
                     opacity: style.entry(value).map_or(1.0, |e| e.opacity),
+                    visible: style.entry(value).is_none_or(|e| e.visible),
                 })
                 .collect(),
         }

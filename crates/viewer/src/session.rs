@@ -475,7 +475,15 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
         }
         for s in &p.settings {
             match crate::protocol::apply_settings(&rs.request, s) {
-                Ok(req) => {
+                Ok(mut req) => {
+                    if req.labels.is_some() && rs.labels.is_none() {
+                        // (Settings sent for the scan before, or before any label volume: frames go on.)
+                        req.labels = None;
+                        let msg = "`labels`: no label volume is open over this scan (Open… with \"Open as labels of this scan\")";
+                        if tx.send(error(msg)).await.is_err() {
+                            return;
+                        }
+                    }
                     if req.step != rs.request.step || req.isa != rs.request.isa {
                         rs.interactive_cost = None;
                     }

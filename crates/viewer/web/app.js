@@ -72,8 +72,12 @@ function onText(m) {
       $('proj-width').value = Math.max(1, Math.round(valueRange[1] - valueRange[0]));
       showInfo(m.info);
       $('load-progress').hidden = true;
-      // A new scan comes without labels (the server sends its own, if it has any, next).
-      labelItems = []; settings.labels = null; $('labels-section').hidden = true;
+      // A new scan comes without labels (the server sends its own, if it has any, next); the server is told.
+      {
+        const hadLabels = settings.labels !== null;
+        labelItems = []; settings.labels = null; $('labels-section').hidden = true;
+        if (hadLabels) settingsChanged();
+      }
       setTf(m.tf);
       resetView();
       // The iso value, window, crop box and clip plane are the new scan's (fractions of it, or its defaults).
@@ -547,14 +551,14 @@ function clipRequest() {
 
 function showLabels(info) {
   $('load-progress').hidden = true;
-  labelItems = info.labels.map((l) => ({ ...l, visible: true }));
+  labelItems = info.labels.map((l) => ({ ...l }));
   $('labels-name').textContent = `${info.name}: ${labelItems.length} labels`;
   const ul = $('label-list');
   ul.innerHTML = '';
   for (const l of labelItems) {
     const li = document.createElement('li');
     const on = document.createElement('input');
-    on.type = 'checkbox'; on.checked = true; on.id = `label-${l.value}`;
+    on.type = 'checkbox'; on.checked = l.visible; on.id = `label-${l.value}`;
     on.addEventListener('change', () => { l.visible = on.checked; settingsChanged(); });
     const col = document.createElement('input');
     col.type = 'color'; col.id = `label-color-${l.value}`;

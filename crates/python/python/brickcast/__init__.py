@@ -157,17 +157,19 @@ def _label_table(colors: Any) -> list:
     of the request's entries, or a dict ``{value: (r, g, b)}`` / ``{value: {"color": .., "opacity": ..}}``."""
     if isinstance(colors, (str, os.PathLike)):
         return json.loads(_native.read_label_table(os.fspath(colors)))
-    if isinstance(colors, Mapping):
-        table = []
-        for value, look in colors.items():
-            e = dict(look) if isinstance(look, Mapping) else {"color": [float(c) for c in look]}
-            e["value"] = _count("label value", value)
-            table.append(e)
-        return table
     try:
+        if isinstance(colors, Mapping):
+            table = []
+            for value, look in colors.items():
+                e = dict(look) if isinstance(look, Mapping) else {"color": [float(c) for c in look]}
+                e["value"] = _count("label value", value)
+                table.append(e)
+            return table
         return [dict(e) for e in colors]
     except (TypeError, ValueError):
-        raise InvalidRequest("label_colors %r is not a table file, a list of entries or a dict" % (colors,)) from None
+        raise InvalidRequest(
+            "label_colors %r is not a table file, a list of entries or a dict {value: (r, g, b)}" % (colors,)
+        ) from None
 
 
 def _labels(settings: Dict[str, Any], base: Optional[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
@@ -186,6 +188,10 @@ def _labels(settings: Dict[str, Any], base: Optional[Mapping[str, Any]]) -> Opti
         lab["display"] = given["label_display"]
     if "label_colors" in given:
         lab["table"] = _label_table(given["label_colors"])
+    if "show_labels" in given:
+        # Only the labels named show, whatever the table (or the base request) says of the others.
+        for e in lab["table"]:
+            e["visible"] = False
     by_value = {e["value"]: e for e in lab["table"]}
     for key, visible in (("show_labels", True), ("hide_labels", False)):
         for v in given.get(key, ()):
@@ -585,6 +591,7 @@ class Renderer:
                 raise InvalidRequest("the labels are placed on another volume: load_labels(source, this_volume)")
         else:
             labels = None
+        self._labels = labels
         # Checked now: a refused setting is an error here, not at the first frame.
         self._base = json.loads(_request(volume, tf, settings))
         self._native = _native.Renderer(volume, labels)
@@ -603,7 +610,11 @@ class Renderer:
         **settings: Any,
     ) -> Image:
         """Renders a frame: the renderer's settings (or ``request``, a render request dict) with ``settings``
-        (and ``tf``) changed for this frame."""
+        (and ``tf``) changed for this frame (``labels=False`` leaves the labels out; the label map itself is
+        the constructor's)."""
+        labels = settings.get("labels")
+        if labels is not None and labels is not False and labels is not self._labels:
+            raise InvalidRequest("a Renderer shows the labels it was made with; make another Renderer for these")
         req = _request(self.volume, tf, settings, request if request is not None else self._base)
         array, meta = self._native.render(req, dtype)
         return _image(array, meta, req)

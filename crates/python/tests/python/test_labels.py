@@ -82,6 +82,13 @@ def test_a_renderer_keeps_its_labels_and_frames_change_their_look(data):
     assert r.request["labels"]["display"] == "mask"
     plain = r.render(labels=False)
     assert np.array_equal(plain, bc.render(ct, size=(96, 96)))
+    with pytest.raises(bc.InvalidRequest, match="made with"):
+        r.render(labels=bc.load_labels(data / SEG, ct))
+    # Showing some labels shows only those, frame after frame and over a colour table.
+    only5 = r.render(show_labels=[5])
+    assert only5.request["labels"]["hide_others"] and [e["value"] for e in only5.request["labels"]["table"] if e.get("visible", True)] == [5]
+    only51 = bc.Renderer(ct, labels=lm, show_labels=[5], size=(96, 96)).render(show_labels=[51])
+    assert [e["value"] for e in only51.request["labels"]["table"] if e.get("visible", True)] == [51]
 
 
 def test_labels_that_do_not_fit_are_clear_errors(data):
@@ -99,6 +106,11 @@ def test_labels_that_do_not_fit_are_clear_errors(data):
         bc.render(sm, labels=lm, label_colors=[{"value": 5, "opacity": 2}], size=(32, 32))
     with pytest.raises(bc.InvalidRequest, match="display"):
         bc.render(sm, labels=lm, label_display="outline", size=(32, 32))
+    with pytest.raises(bc.InvalidRequest, match="label_colors"):
+        bc.render(sm, labels=lm, label_colors={1: "#ff0000"}, size=(32, 32))
+    # Labels asked for without a label map.
+    with pytest.raises(bc.InvalidRequest, match="no label volume"):
+        bc.render(sm, label_display="mask", size=(32, 32))
     # A CT is no segmentation: negative values.
     with pytest.raises(bc.InvalidArray, match="not a label"):
         bc.load_labels(ct, sm)
