@@ -25,15 +25,13 @@ impl PyLabelMap {
         self.scan.get().volume.clone()
     }
 
-    /// A renderer of the scan with these labels.
-    pub fn renderer(&self, py: Python<'_>) -> Renderer<Arc<Volume>> {
+    /// A renderer of the scan with these labels (call without the GIL).
+    pub fn renderer(&self) -> Renderer<Arc<Volume>> {
         let v = self.scan.get();
-        py.detach(|| {
-            Renderer::with_stats(v.volume.clone(), v.stats())
-                .expect("statistics of the same volume")
-                .with_labels(self.labels.clone())
-                .expect("placed on this scan")
-        })
+        Renderer::with_stats(v.volume.clone(), v.stats())
+            .expect("statistics of the same volume")
+            .with_labels(self.labels.clone())
+            .expect("placed on this scan")
     }
 }
 
@@ -100,11 +98,7 @@ impl PyLabelMap {
         request: &str,
         dtype: &str,
     ) -> PyResult<(Bound<'py, PyAny>, String)> {
-        if self.renderer.get().is_none() {
-            let r = self.renderer(py);
-            let _ = self.renderer.set(r);
-        }
-        let r = self.renderer.get().expect("set above");
+        let r = py.detach(|| self.renderer.get_or_init(|| self.renderer()));
         crate::render_frame(py, r, request, dtype)
     }
 

@@ -49,7 +49,7 @@ impl PyRenderer {
                         "the labels are placed on another volume".into(),
                     ));
                 }
-                l.renderer(py)
+                py.detach(|| l.renderer())
             }
             None => {
                 let stats = py.detach(|| v.stats());
