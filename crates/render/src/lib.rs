@@ -98,6 +98,9 @@ pub struct Counters {
     pub march_calls: u64,
     /// Chunks of samples classified, shaded and composited (diagnostic).
     pub chunks: u64,
+    /// Chunks whose samples were too sparse for the brick gradient cache: each sample's corner gradients
+    /// computed from its own 4³ voxels instead (diagnostic).
+    pub chunks_uncached: u64,
     /// Brick passes (a tile processing one brick).
     pub bricks_visited: u64,
     /// Time-stamp-counter cycles per stage of the ray caster, summed over threads: march, classify, shade
@@ -128,6 +131,7 @@ impl Counters {
         self.bricks_visited += o.bricks_visited;
         self.iterations += o.iterations;
         self.chunks += o.chunks;
+        self.chunks_uncached += o.chunks_uncached;
         for i in 0..5 {
             self.stage_cycles[i] += o.stage_cycles[i];
         }

@@ -24,6 +24,12 @@ const POINTS: usize = EDGE * ROWS;
 /// A run of consecutive grid points is computed as one (plain vector loads) when at least one point in this
 /// many of it is needed; sparser needs are gathered point by point (about four times the cost per point).
 const RUN_SHARE: usize = 4;
+/// Estimated costs, in cycles (measured on the chest CT, AVX-512): a grid point computed in a run, a grid
+/// point gathered, and a sample's eight corners computed from its 4³ voxels (less what interpolating the
+/// cache costs).
+const RUN_COST: usize = 8;
+const GATHER_COST: usize = 30;
+const SAMPLE_COST: usize = 38;
 
 /// One thread's cache.
 pub(crate) struct GradCache {
@@ -36,6 +42,8 @@ pub(crate) struct GradCache {
     /// Points to compute (packed `x | y << 8 | z << 16`) and their cache indices, padded by a vector.
     todo: Vec<i32>,
     todo_at: Vec<i32>,
+    /// A fill's rows with points to compute, and those points.
+    plan: Vec<(u32, u64)>,
 }
 
 impl GradCache {
@@ -47,6 +55,7 @@ impl GradCache {
             cells: vec![0; 32 * 32],
             todo: vec![0; POINTS + crate::simd::MAX_LANES],
             todo_at: vec![0; POINTS + crate::simd::MAX_LANES],
+            plan: Vec::with_capacity(ROWS),
         }
     }
 
@@ -56,7 +65,8 @@ impl GradCache {
     }
 
     /// Computes every gradient the cells of the samples `e` need that this pass has not computed yet; returns how
-    /// many gradients were computed.
+    /// many gradients were computed, or `None` (nothing computed) when that would cost more than computing each
+    /// sample's corners on its own ([`sample::cell_corner_gradients`]).
     #[inline(always)]
     pub fn fill<S: Simd>(
         &mut self,
@@ -66,7 +76,7 @@ impl GradCache {
         tables: &WindowTables,
         filter: GradientFilter,
         e: &Samples,
-    ) -> u64 {
+    ) -> Option<u64> {
         // The cells the samples lie in: one bit each; and which y and z they have at all.
         let (mut ys, mut zs) = (0u64, 0u64);
         for &c in &e.key[..e.len] {
@@ -78,9 +88,9 @@ impl GradCache {
         // Grid rows a cell touches: its own y and z and the next ones.
         let (ys, zs) = (ys | ys << 1, zs | zs << 1);
         let lanes = S::LANES;
-        let mut computed = 0u64;
-        // Gathered points: interior ones from the front of `todo`, face ones from the back.
-        let (mut n_in, mut n_face) = (0usize, 0usize);
+        // Sweep 1: per grid row the points still to compute, and what computing them would cost.
+        self.plan.clear();
+        let (mut run_points, mut gathered) = (0usize, 0usize);
         let mut zbits = zs;
         while zbits != 0 {
             let gz = zbits.trailing_zeros() as usize;
@@ -107,10 +117,41 @@ impl GradCache {
                 let c = both[gy] | both[gy + 1];
                 let need = c as u64 | (c as u64) << 1;
                 let row = gy + EDGE * gz;
-                let mut todo = need & !self.done[row];
+                let todo = need & !self.done[row];
                 if todo == 0 {
                     continue;
                 }
+                self.plan.push((row as u32, todo));
+                // The runs sweep 2 will take (the rule below), the rest gathered.
+                let mut rest = todo;
+                let mut x0 = 1;
+                while x0 <= 30 {
+                    let n = lanes.min(31 - x0);
+                    let run = ((1u64 << n) - 1) << x0;
+                    if (rest & run).count_ones() as usize * RUN_SHARE >= n {
+                        run_points += n;
+                        rest &= !run;
+                    }
+                    x0 += n;
+                }
+                gathered += rest.count_ones() as usize;
+            }
+        }
+        self.cells.fill(0);
+        // Sparse samples (a small image, a long step) need more grid points than they have corners: then each
+        // sample's eight corner gradients are cheaper computed from its own 4³ voxels.
+        if (run_points * RUN_COST + gathered * GATHER_COST) > e.len * SAMPLE_COST {
+            return None;
+        }
+        // Sweep 2: compute them.
+        let mut computed = 0u64;
+        // Gathered points: interior ones from the front of `todo`, face ones from the back.
+        let (mut n_in, mut n_face) = (0usize, 0usize);
+        for &(row, todo) in &self.plan {
+            let mut todo = todo;
+            let row = row as usize;
+            let (gy, gz) = (row % EDGE, row / EDGE);
+            {
                 self.done[row] |= todo;
                 let at = row * EDGE;
                 // Points 1 ..= 30 in runs of a vector, read with plain loads (the rows of the stencil may lie in
@@ -160,10 +201,9 @@ impl GradCache {
                 }
             }
         }
-        self.cells.fill(0);
         self.gather(s, data, w, tables, filter, 0, n_in);
         self.gather(s, data, w, tables, filter, POINTS - n_face, POINTS);
-        computed + (n_in + n_face) as u64
+        Some(computed + (n_in + n_face) as u64)
     }
 
     /// Computes the gradients of the listed points `todo[from..to]`, a vector at a time.

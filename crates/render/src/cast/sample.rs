@@ -317,6 +317,88 @@ pub(crate) fn gradients<S: Simd>(
     combine27(s, &n, filter)
 }
 
+/// The gradients at the eight corners of the cells at brick-local `l` (each `0 ..= 31`) of the brick of window
+/// `w`, as [`gradients`] computes them at those grid points, from the 4³ voxels their stencils share: sixteen
+/// rows of four, each row one 64-bit read (27 reads per corner otherwise). `g[a][q]` is component `a` at corner
+/// `q` (offset `(q & 1, q >> 1 & 1, q >> 2 & 1)`).
+#[inline(always)]
+pub(crate) fn cell_corner_gradients<S: Simd>(
+    s: S,
+    data: &[u16],
+    w: &BrickWindow,
+    tables: &WindowTables,
+    filter: GradientFilter,
+    l: &[S::I; 3],
+    m: S::M,
+) -> [[S::F; 8]; 3] {
+    let o = w.origin;
+    // Per axis, the offsets of local `l − 1 + d` (table index `l + d`), d = 0..4.
+    let mut off = [[s.i_splat(0); 4]; 3];
+    for a in 0..3 {
+        for d in 0..4 {
+            off[a][d] = s.gather_u32(&tables[a], l[a] + s.i_splat(d as i32), m);
+        }
+    }
+    // A row's four voxels read from local x `l − 1` onwards, where x `l` lies at `off[0][1]`: exact while the
+    // four lie in one brick row. Lanes whose voxel `d` lies elsewhere (the brick's x faces, the volume's end)
+    // read that one on its own.
+    let x0 = off[0][1] - s.i_splat(1);
+    let mut fix = [s.m_first(0); 4];
+    let mut fix_any = [false; 4];
+    for d in [0, 2, 3] {
+        fix[d] = !s.i_eq(off[0][d], x0 + s.i_splat(d as i32)) & m;
+        fix_any[d] = s.m_bits(fix[d]) != 0;
+    }
+    let zero = s.f_splat(0.0);
+    // v[dz][dy][dx]: the voxel at local `l − 1 + d`.
+    let mut v = [[[zero; 4]; 4]; 4];
+    for dz in 0..4 {
+        for dy in 0..4 {
+            let row = off[1][dy] + off[2][dz];
+            let (p, q) = s.gather_u16x4(data, o, row + x0, m);
+            let (a, b) = split(s, p);
+            let (c, d) = split(s, q);
+            let mut vals = [a, b, c, d];
+            for x in [0, 2, 3] {
+                if fix_any[x] {
+                    let one = gather_u16(s, data, o, row + off[0][x], fix[x]);
+                    vals[x] = s.i_select(fix[x], one, vals[x]);
+                }
+            }
+            for x in 0..4 {
+                v[dz][dy][x] = s.i_to_f(vals[x]);
+            }
+        }
+    }
+    let mut g = [[zero; 8]; 3];
+    for q in 0..8 {
+        let (cx, cy, cz) = (q & 1, (q >> 1) & 1, (q >> 2) & 1);
+        let r = if filter == GradientFilter::Central {
+            let half = s.f_splat(0.5);
+            // (No closure: it would compile without the backend's instruction set.)
+            [
+                (v[cz + 1][cy + 1][cx + 2] - v[cz + 1][cy + 1][cx]) * half,
+                (v[cz + 1][cy + 2][cx + 1] - v[cz + 1][cy][cx + 1]) * half,
+                (v[cz + 2][cy + 1][cx + 1] - v[cz][cy + 1][cx + 1]) * half,
+            ]
+        } else {
+            let mut n = [zero; 27];
+            for dz in 0..3 {
+                for dy in 0..3 {
+                    for dx in 0..3 {
+                        n[dz * 9 + dy * 3 + dx] = v[cz + dz][cy + dy][cx + dx];
+                    }
+                }
+            }
+            combine27(s, &n, filter)
+        };
+        for a in 0..3 {
+            g[a][q] = r[a];
+        }
+    }
+    g
+}
+
 /// The run of voxels `(x0 + dx − 1 + lane, gy + dy − 1, gz + dz − 1)` as floats, `row` as in [`gradients_row`].
 #[inline(always)]
 fn row_at<S: Simd>(

@@ -43,18 +43,6 @@ impl CellMemo {
     }
 }
 
-/// Corner offsets `(i & 1, i >> 1 & 1, i >> 2 & 1)`.
-const CORNER: [[i32; 3]; 8] = [
-    [0, 0, 0],
-    [1, 0, 0],
-    [0, 1, 0],
-    [1, 1, 0],
-    [0, 0, 1],
-    [1, 0, 1],
-    [0, 1, 1],
-    [1, 1, 1],
-];
-
 /// Colours the `buf.len` visible samples of `buf` (into its `r`, `g`, `b`).
 #[inline(always)]
 pub(crate) fn shade<S: Simd, const GC: u8>(
@@ -77,9 +65,17 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
         Some(p) => Some((LaneShade::new(s, p), &p.spec[..])),
         None => None,
     };
+    // The brick cache, unless this chunk's samples are too sparse for it.
+    let mut cached = GC == GC_BRICK;
     if lanes_shade.is_some() && GC == GC_BRICK {
         let t0 = crate::simd::cycles();
-        c.gradients_computed += cache.fill(s, data, &bp.window, &bp.tables, k.filter, buf);
+        match cache.fill(s, data, &bp.window, &bp.tables, k.filter, buf) {
+            Some(n) => c.gradients_computed += n,
+            None => {
+                cached = false;
+                c.chunks_uncached += 1;
+            }
+        }
         c.stage_cycles[4] += crate::simd::cycles() - t0;
     }
     let n_all = n_all.min(super::march::CHUNK);
@@ -106,11 +102,12 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
         }
         if let Some((lsh, spec)) = &lanes_shade {
             let g = match GC {
-                GC_BRICK => {
+                GC_BRICK if cached => {
                     c.gradients_cached += 8 * n as u64;
                     cache.interpolate(s, &l, &f)
                 }
                 GC_CELL => cell_gradients(s, k, bp, buf, memo, i, n, &l, &f, c),
+                // No cache, or a sparse chunk with the brick cache.
                 _ => {
                     c.gradients_computed += 8 * n as u64;
                     corner_gradients(s, k, bp, &l, &f, m)
@@ -209,15 +206,18 @@ fn cell_gradients<S: Simd>(
             *slot = bits.trailing_zeros() as usize;
             bits &= bits - 1;
         }
+        let g8 = sample::cell_corner_gradients(
+            s,
+            data,
+            &bp.window,
+            &bp.tables,
+            k.filter,
+            &lc,
+            s.m_first(nm),
+        );
         for q in 0..8 {
-            let p = [
-                lc[0] + s.i_splat(CORNER[q][0]),
-                lc[1] + s.i_splat(CORNER[q][1]),
-                lc[2] + s.i_splat(CORNER[q][2]),
-            ];
-            let g = sample::gradients(s, data, &bp.window, &bp.tables, k.filter, &p, s.m_first(nm));
             for a in 0..3 {
-                let computed = s.f_lanes(g[a]);
+                let computed = s.f_lanes(g8[a][q]);
                 for (t, &j) in lanes[..nm].iter().enumerate() {
                     table[q][a][j] = computed[t];
                 }
@@ -246,9 +246,10 @@ fn cell_gradients<S: Simd>(
     out
 }
 
-/// Gradients without a cache: the eight corners' gradients computed for every sample, interpolated.
+/// Gradients without a cache: the eight corners' gradients computed for every sample (from the 4³ voxels
+/// they share), interpolated.
 #[inline(always)]
-fn corner_gradients<S: Simd>(
+pub(crate) fn corner_gradients<S: Simd>(
     s: S,
     k: &Kernel,
     bp: &BrickPass,
@@ -257,19 +258,7 @@ fn corner_gradients<S: Simd>(
     m: S::M,
 ) -> [S::F; 3] {
     let data = k.bricks.storage();
-    let zero = s.f_splat(0.0);
-    let mut g8 = [[zero; 8]; 3];
-    for q in 0..8 {
-        let p = [
-            l[0] + s.i_splat(CORNER[q][0]),
-            l[1] + s.i_splat(CORNER[q][1]),
-            l[2] + s.i_splat(CORNER[q][2]),
-        ];
-        let g = sample::gradients(s, data, &bp.window, &bp.tables, k.filter, &p, m);
-        for a in 0..3 {
-            g8[a][q] = g[a];
-        }
-    }
+    let g8 = sample::cell_corner_gradients(s, data, &bp.window, &bp.tables, k.filter, l, m);
     [
         sample::trilerp::<S>(&g8[0], f),
         sample::trilerp::<S>(&g8[1], f),

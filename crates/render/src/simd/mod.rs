@@ -220,6 +220,9 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn gather_u32(self, t: &[u32], i: Self::I, m: Self::M) -> Self::I;
     /// `t[o + i] | t[o + i + 1] << 16` per active lane: two neighbouring `u16` in one read (`i` may be negative).
     fn gather_u16x2(self, t: &[u16], o: usize, i: Self::I, m: Self::M) -> Self::I;
+    /// Four neighbouring `u16` in one read per active lane: `(t[o + i] | t[o + i + 1] << 16,
+    /// t[o + i + 2] | t[o + i + 3] << 16)` (`i` may be negative; it is clamped so that the four lie in `t`).
+    fn gather_u16x4(self, t: &[u16], o: usize, i: Self::I, m: Self::M) -> (Self::I, Self::I);
 }
 
 /// Code to run with a backend: the render core implements this for a tile and hands it to [`dispatch`].

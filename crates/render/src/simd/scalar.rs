@@ -247,4 +247,14 @@ impl Simd for Scalar {
         let at = (o as i64 + i.0 as i64).clamp(0, t.len() as i64 - 2) as usize;
         W((t[at] as u32 | (t[at + 1] as u32) << 16) as i32)
     }
+    #[inline(always)]
+    fn gather_u16x4(self, t: &[u16], o: usize, i: W, m: bool) -> (W, W) {
+        if !m {
+            return (W(0), W(0));
+        }
+        // The same clamp as the vector gathers: the four start in [0, len − 4].
+        let at = (o as i64 + i.0 as i64).clamp(0, t.len() as i64 - 4) as usize;
+        let pair = |a: usize| W((t[a] as u32 | (t[a + 1] as u32) << 16) as i32);
+        (pair(at), pair(at + 2))
+    }
 }

@@ -122,6 +122,8 @@ fn compare<S: Simd>(s: S) {
         let (g0, g1) = (fl(g0), fl(g1));
         let o = 9;
         let gp = il(s.gather_u16x2(&tu16, o, iv, m));
+        let (q0, q1) = s.gather_u16x4(&tu16, o, iv, m);
+        let (q0, q1) = (il(q0), il(q1));
         let tb = il(s.table16(&t16, iv));
         let lu = il(s.load_u16(&tu16, 3));
         for l in 0..n {
@@ -142,6 +144,8 @@ fn compare<S: Simd>(s: S) {
                 "gather_u16x2 {}",
                 idx[l]
             );
+            let (r0, r1) = sc.gather_u16x4(&tu16, o, w, mb);
+            assert_eq!((q0[l], q1[l]), (r0.0, r1.0), "gather_u16x4 {}", idx[l]);
             assert_eq!(tb[l], sc.table16(&t16, w).0, "table16");
             assert_eq!(lu[l], tu16[3 + l] as i32, "load_u16");
         }
@@ -176,6 +180,13 @@ fn scalar_gathers_clamp_into_the_slice() {
     let u = [1u16, 2, 3, 4];
     assert_eq!(s.gather_u16x2(&u, 2, scalar::W(-9), true).0, 1 | 2 << 16);
     assert_eq!(s.gather_u16x2(&u, 2, scalar::W(9), true).0, 3 | 4 << 16);
+    let q = |i: i32| {
+        let (a, b) = s.gather_u16x4(&u, 1, scalar::W(i), true);
+        (a.0, b.0)
+    };
+    assert_eq!(q(-9), (1 | 2 << 16, 3 | 4 << 16));
+    assert_eq!(q(9), (1 | 2 << 16, 3 | 4 << 16));
+    assert_eq!(s.gather_u16x4(&u, 0, scalar::W(0), false).0 .0, 0);
 }
 
 #[test]

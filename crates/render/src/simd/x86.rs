@@ -352,6 +352,47 @@ impl Simd for Avx512 {
             _mm512_mask_i32gather_epi32::<2>(_mm512_setzero_si512(), m.0, i, base.cast())
         })
     }
+    #[inline(always)]
+    fn gather_u16x4(self, t: &[u16], o: usize, i: I16, m: M16) -> (I16, I16) {
+        let (lo, hi) = quad_bounds(t.len(), o);
+        // SAFETY: AVX-512F. `o ≤ len − 4` (checked by `quad_bounds`), so `t.as_ptr() + o` is in bounds;
+        // indices are clamped to [lo, hi], so every active lane reads the eight bytes at `o + i ..= o + i + 3`,
+        // all in `0..len` (byte offsets `2·i` stay within ±4 GiB of the base); masked-off lanes read nothing.
+        unsafe {
+            let i = _mm512_max_epi32(i.0, _mm512_set1_epi32(lo));
+            let i = _mm512_min_epi32(i, _mm512_set1_epi32(hi));
+            let base = t.as_ptr().add(o).cast::<i64>();
+            let zero = _mm512_setzero_si512();
+            let a =
+                _mm512_mask_i32gather_epi64::<2>(zero, m.0 as u8, _mm512_castsi512_si256(i), base);
+            let b = _mm512_mask_i32gather_epi64::<2>(
+                zero,
+                (m.0 >> 8) as u8,
+                _mm512_extracti64x4_epi64::<1>(i),
+                base,
+            );
+            // Lanes 0–7 are quadruples in `a`, lanes 8–15 in `b`: the first pairs are the even words.
+            let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+            let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+            (
+                I16(_mm512_permutex2var_epi32(a, even, b)),
+                I16(_mm512_permutex2var_epi32(a, odd, b)),
+            )
+        }
+    }
+}
+
+/// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i ..= o + i + 3` lie in a slice of
+/// `len`, as `i32` (clamped to what `i32` holds).
+///
+/// # Panics
+/// When `len < 4` or `o > len − 4`.
+#[inline(always)]
+fn quad_bounds(len: usize, o: usize) -> (i32, i32) {
+    assert!(len >= 4 && o <= len - 4);
+    let lo = (-(o as i64)).max(i32::MIN as i64) as i32;
+    let hi = ((len - 4 - o) as i64).min(i32::MAX as i64) as i32;
+    (lo, hi)
 }
 
 /// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i` and `o + i + 1` lie in a slice of
@@ -664,5 +705,33 @@ impl Simd for Avx2 {
             let base = t.as_ptr().add(o);
             _mm256_mask_i32gather_epi32::<2>(_mm256_setzero_si256(), base.cast(), i, m.0)
         })
+    }
+    #[inline(always)]
+    fn gather_u16x4(self, t: &[u16], o: usize, i: I8, m: M8) -> (I8, I8) {
+        let (lo, hi) = quad_bounds(t.len(), o);
+        // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 4`, indices clamped to [lo, hi], so every active
+        // lane reads four `u16` inside `t`; masked-off lanes (their 64-bit mask lanes widened from the 32-bit
+        // ones) read nothing.
+        unsafe {
+            let i = _mm256_max_epi32(i.0, _mm256_set1_epi32(lo));
+            let i = _mm256_min_epi32(i, _mm256_set1_epi32(hi));
+            let base = t.as_ptr().add(o).cast::<i64>();
+            let zero = _mm256_setzero_si256();
+            let ma = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(m.0));
+            let mb = _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(m.0));
+            let a = _mm256_mask_i32gather_epi64::<2>(zero, base, _mm256_castsi256_si128(i), ma);
+            let b =
+                _mm256_mask_i32gather_epi64::<2>(zero, base, _mm256_extracti128_si256::<1>(i), mb);
+            // Per vector, the first pairs (even words) to the low half, then the halves put in lane order.
+            let split = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+            let (a, b) = (
+                _mm256_permutevar8x32_epi32(a, split),
+                _mm256_permutevar8x32_epi32(b, split),
+            );
+            (
+                I8(_mm256_permute2x128_si256::<0x20>(a, b)),
+                I8(_mm256_permute2x128_si256::<0x31>(a, b)),
+            )
+        }
     }
 }
