@@ -13,6 +13,9 @@ use crate::simd::Simd;
 use crate::Counters;
 use brickcast_accel::{ClassifyMode, OpacityTable};
 
+/// Samples ahead of the batch being classified whose corners are prefetched.
+const PREFETCH_AHEAD: usize = 64;
+
 /// Lanes whose corner range `[mn, mx]` holds no visible value (the summed-table test of the paper, §5.1).
 #[inline(always)]
 fn range_invisible<S: Simd>(s: S, table: &OpacityTable, mn: S::F, mx: S::F, m: S::M) -> S::M {
@@ -59,6 +62,14 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
             s.f_load(&c_fy[i..]),
             s.f_load(&c_fz[i..]),
         ];
+        // The corners' cache lines of a batch further on (keys past the chunk's end are stale: a useless
+        // hint, never a wrong value).
+        {
+            let ahead = key_cell(s, s.i_load(&c_key[(i + PREFETCH_AHEAD).min(len)..]));
+            let rel = ahead[0] + s.i_shl::<5>(ahead[1]) + s.i_shl::<10>(ahead[2]);
+            s.prefetch_u16(data, bp.window.origin, rel);
+            s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(1024));
+        }
         let v = sample::corners(s, data, &bp.window, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
         if cic {

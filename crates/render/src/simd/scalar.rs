@@ -257,4 +257,8 @@ impl Simd for Scalar {
         let pair = |a: usize| W((t[a] as u32 | (t[a + 1] as u32) << 16) as i32);
         (pair(at), pair(at + 2))
     }
+    #[inline(always)]
+    fn prefetch_u16(self, t: &[u16], o: usize, i: W) {
+        super::prefetch_one(t, o, i.0);
+    }
 }

@@ -380,6 +380,13 @@ impl Simd for Avx512 {
             )
         }
     }
+    #[inline(always)]
+    fn prefetch_u16(self, t: &[u16], o: usize, i: I16) {
+        let l = self.i_lanes(i);
+        for &x in &l[..16] {
+            super::prefetch_one(t, o, x);
+        }
+    }
 }
 
 /// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i ..= o + i + 3` lie in a slice of
@@ -732,6 +739,13 @@ impl Simd for Avx2 {
                 I8(_mm256_permute2x128_si256::<0x20>(a, b)),
                 I8(_mm256_permute2x128_si256::<0x31>(a, b)),
             )
+        }
+    }
+    #[inline(always)]
+    fn prefetch_u16(self, t: &[u16], o: usize, i: I8) {
+        let l = self.i_lanes(i);
+        for &x in &l[..8] {
+            super::prefetch_one(t, o, x);
         }
     }
 }
