@@ -67,8 +67,9 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         {
             let ahead = key_cell(s, s.i_load(&c_key[(i + PREFETCH_AHEAD).min(len)..]));
             let rel = ahead[0] + s.i_shl::<5>(ahead[1]) + s.i_shl::<10>(ahead[2]);
-            s.prefetch_u16(data, bp.window.origin, rel);
-            s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(1024));
+            for d in [0, 32, 1024, 1056] {
+                s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(d));
+            }
         }
         let v = sample::corners(s, data, &bp.window, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
