@@ -486,17 +486,12 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         let l = [hi[0] - base_v[0], hi[1] - base_v[1], hi[2] - base_v[2]];
         let inb = s.i_lt_u(l[0], brick) & s.i_lt_u(l[1], brick) & s.i_lt_u(l[2], brick);
         let stay = live & inb & s.i_lt_u(at, kend);
-        let leave = s.m_bits(live & !stay);
-        if leave != 0 {
-            // Rays leaving the brick or ending: their lanes stop (`at` frozen) and wait, so that the lanes are
-            // handed back and refilled several at a time.
-            pending |= leave;
-            live = stay;
-        }
-        if leave != 0
-            && s.m_bits(live).count_ones() as usize <= S::LANES - batch
-            && st.next < queue.len()
-        {
+        // Rays leaving the brick or ending: their lanes stop (`at` frozen) and wait, so that the lanes are
+        // handed back and refilled several at a time. (No branch on whether one left: a lane leaves every few
+        // steps, at random, so such a branch would be mispredicted often.)
+        pending |= s.m_bits(live & !stay);
+        live = stay;
+        if s.m_bits(live).count_ones() as usize <= S::LANES - batch && st.next < queue.len() {
             st.live = s.m_bits(live);
             s.i_store(id, &mut st.id);
             s.i_store(at, &mut st.at);

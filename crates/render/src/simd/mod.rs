@@ -223,26 +223,24 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     /// Four neighbouring `u16` in one read per active lane: `(t[o + i] | t[o + i + 1] << 16,
     /// t[o + i + 2] | t[o + i + 3] << 16)` (`i` may be negative; it is clamped so that the four lie in `t`).
     fn gather_u16x4(self, t: &[u16], o: usize, i: Self::I, m: Self::M) -> (Self::I, Self::I);
-    /// Asks the CPU to bring the cache line of `t[o + i]` closer, for each lane (clamped into `t`). A hint:
-    /// it reads nothing that the program sees and changes no result.
+    /// Asks the CPU to bring the cache line of `t[o + i]` closer, for each lane. A hint: it reads nothing
+    /// that the program sees, never faults and changes no result.
     fn prefetch_u16(self, t: &[u16], o: usize, i: Self::I);
 }
 
-/// A prefetch of the cache line holding `t[o + i]` (clamped into `t`): the one instruction behind every
-/// backend's [`Simd::prefetch_u16`].
+/// A prefetch of the cache line holding `t[o + i]`: the one instruction behind every backend's
+/// [`Simd::prefetch_u16`]. The address is not clamped (a prefetch never faults).
 #[inline(always)]
 pub(crate) fn prefetch_one(t: &[u16], o: usize, i: i32) {
-    let at = (o as i64 + i as i64).clamp(0, t.len() as i64 - 1) as usize;
+    let p = t.as_ptr().wrapping_add(o).wrapping_offset(i as isize);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: SSE (part of x86-64); `at` indexes `t` (a prefetch never faults, and the address is in bounds
-    // anyway), and a prefetch reads nothing the program observes.
+    // SAFETY: SSE (part of x86-64). A prefetch is a hint: it reads nothing the program observes and never
+    // faults, whatever the address (`p` is only computed, with wrapping arithmetic, never dereferenced).
     unsafe {
-        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-            t.as_ptr().add(at).cast(),
-        );
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (t, at);
+    let _ = p;
 }
 
 /// Code to run with a backend: the render core implements this for a tile and hands it to [`dispatch`].
