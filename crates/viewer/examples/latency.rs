@@ -117,6 +117,7 @@ async fn main() {
 
     // (2) A drag at 60 Hz: messages keep coming while frames render; the newest wins.
     let mut lat = Vec::new();
+    let mut edges = Vec::new();
     let mut frames = 0usize;
     let t_drag = Instant::now();
     let mut next_send = Instant::now();
@@ -140,6 +141,7 @@ async fn main() {
         if let Some((h, _, t1)) = got {
             frames += 1;
             lat.push((t1 - sent[&h.id]).as_secs_f64() * 1e3);
+            edges.push(h.width as f64);
             if moves_left == 0 && h.id == last_id {
                 break;
             }
@@ -175,10 +177,12 @@ async fn main() {
         ibytes
     );
     println!(
-        "| drag at 60 Hz, latest wins ({frames} frames for {moves} moves, {:.1} frames/s) | {:.0} | {:.0} | | | | | |",
+        "| drag at 60 Hz, latest wins ({frames} frames for {moves} moves, {:.1} frames/s) | {:.0} | {:.0} | edge median {:.0}, smallest {:.0} | | | | |",
         frames as f64 / drag_s,
         median(&mut lat.clone()),
-        pct(&mut lat, 0.9)
+        pct(&mut lat, 0.9),
+        median(&mut edges.clone()),
+        pct(&mut edges, 0.0)
     );
     println!(
         "| refined (still) | {:.0} | {:.0} | {}x{} PNG | {} | {:.0} | {:.1} | {} |",

@@ -13,6 +13,7 @@
 
 pub mod hosts;
 pub mod image;
+mod pacing;
 pub mod protocol;
 pub mod root;
 mod session;

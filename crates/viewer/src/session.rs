@@ -12,6 +12,7 @@
 //! - A client that does not take a message within [`SEND_TIMEOUT_S`] is disconnected.
 
 use crate::image;
+use crate::pacing::Pacing;
 use crate::protocol::{ClientMsg, FrameHeader, LabelsInfo, ServerMsg, ViewReq};
 use crate::{AppState, Loaded};
 use axum::extract::ws::{Message, WebSocket};
@@ -22,8 +23,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, Notify};
 
-/// Render time aimed at for a frame while the user interacts, seconds.
-pub const INTERACTIVE_TARGET_S: f64 = 0.040;
+/// Render time aimed at for a frame while the user interacts, seconds: with encoding and sending, about 21
+/// frames a second (the viewer's aim is at least 20 while dragging, at the largest image that allows).
+pub const INTERACTIVE_TARGET_S: f64 = 0.045;
 /// Smallest fraction of the image edge rendered while interacting.
 pub const MIN_INTERACTIVE_SCALE: f64 = 0.25;
 /// Largest step used while interacting, voxels.
@@ -238,8 +240,8 @@ struct RenderState {
     /// The session's render request: transfer function and settings (camera and size come with each view).
     request: RenderRequest,
     tf: TransferFunction,
-    /// Seconds per pixel of the last interactive frame.
-    interactive_cost: Option<f64>,
+    /// Render times of recent interactive frames by size.
+    pacing: Pacing,
     /// The transfer function last checked for showing nothing, and the warning it got.
     tf_checked: Option<(TransferFunction, Option<String>)>,
 }
@@ -251,23 +253,35 @@ fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
         return (1.0, step);
     }
     let step = (step * 2.0).min(MAX_INTERACTIVE_STEP).max(step);
-    let full = v.width as f64 * v.height as f64;
-    let scale = match rs.interactive_cost {
-        // Pixels scale with the square of the edge.
-        Some(c) if c > 0.0 => (INTERACTIVE_TARGET_S / (c * full)).sqrt(),
-        _ => 0.5,
+    // Sixteenths of the edge, so that the page sees few distinct sizes (and each is a small step from the
+    // next, which the pacing can try): the largest predicted to render in time.
+    let scales: Vec<f64> = ((MIN_INTERACTIVE_SCALE * 16.0).ceil() as usize..=16)
+        .map(|e| e as f64 / 16.0)
+        .collect();
+    let pixels: Vec<f64> = scales
+        .iter()
+        .map(|s| frame_size(v, *s).0 as f64 * frame_size(v, *s).1 as f64)
+        .collect();
+    let scale = match rs.pacing.choose(&pixels, INTERACTIVE_TARGET_S) {
+        Some(i) => scales[i],
+        None => 0.5,
     };
-    // Eighths of the edge, so that the page sees few distinct sizes.
-    let scale = ((scale * 8.0).floor() / 8.0).clamp(MIN_INTERACTIVE_SCALE, 1.0);
     (scale, step)
+}
+
+/// The image size of a frame at `scale` of the view's edge.
+fn frame_size(v: &ViewReq, scale: f64) -> (u32, u32) {
+    (
+        ((v.width as f64 * scale).round() as u32).max(1),
+        ((v.height as f64 * scale).round() as u32).max(1),
+    )
 }
 
 /// Renders and encodes one frame (on a blocking thread).
 fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
     let t = Instant::now();
     let (scale, step) = frame_plan(rs, v);
-    let w = ((v.width as f64 * scale).round() as u32).max(1);
-    let h = ((v.height as f64 * scale).round() as u32).max(1);
+    let (w, h) = frame_size(v, scale);
     let camera = Camera {
         zoom: match v.camera.zoom {
             Zoom::Factor(z) => Zoom::Factor(z * w as f64 / v.width as f64),
@@ -295,7 +309,8 @@ fn render_frame(rs: &mut RenderState, v: &ViewReq) -> Result<Vec<u8>, String> {
     let frame = rs.renderer.render(&req).map_err(|e| e.to_string())?;
     let render_s = t.elapsed().as_secs_f64();
     if v.interactive {
-        rs.interactive_cost = Some(frame.counters.render_s.max(1e-6) / (w as f64 * h as f64));
+        rs.pacing
+            .record(w as f64 * h as f64, frame.counters.render_s.max(1e-6));
     }
     if rs.tf_checked.as_ref().is_none_or(|(tf, _)| *tf != rs.tf) {
         let w = brickcast_render::tf::transparency_warning(&rs.tf, &rs.loaded.volume);
@@ -381,7 +396,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
         renderer,
         request,
         tf,
-        interactive_cost: None,
+        pacing: Pacing::default(),
         tf_checked: None,
     };
     if tx.send(volume_msg(&rs)).await.is_err() {
@@ -427,7 +442,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                     }
                     rs.loaded = loaded;
                     rs.renderer = renderer;
-                    rs.interactive_cost = None;
+                    rs.pacing.clear();
                     rs.tf_checked = None;
                     if tx.send(volume_msg(&rs)).await.is_err() {
                         return;
@@ -485,7 +500,7 @@ async fn render_loop(state: Arc<AppState>, shared: Arc<Shared>, tx: mpsc::Sender
                         }
                     }
                     if req.step != rs.request.step || req.isa != rs.request.isa {
-                        rs.interactive_cost = None;
+                        rs.pacing.clear();
                     }
                     rs.request = req;
                 }
