@@ -178,6 +178,20 @@ pub(crate) fn fixed_step(dir: [f32; 3], step: f32) -> [i64; 3] {
     dir.map(|d| round_i64(d as f64 * step as f64 * FIX_ONE))
 }
 
+/// What the rays along one direction share in [`Kernel::setup`]: computed once per direction, the same values
+/// (the same operations) as for each ray alone.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayDirection {
+    /// The direction as the rays use it (`f32`).
+    pub source: [f32; 3],
+    pub d_fix: [i64; 3],
+    /// `1 / dir` per axis, 0 where the direction is 0.
+    pub inv_dir: [f32; 3],
+    pub inv_step: f32,
+    pub exit_a: [f32; 3],
+    pub far: [i32; 3],
+}
+
 /// A ray: the lattice `t_k = t0 + (k + j)·step` (positions in fixed point), how many samples lie in the
 /// volume, and the per-ray constants of its jumps.
 ///
@@ -206,9 +220,30 @@ impl Kernel<'_> {
     /// Intersects the ray from `origin` along the unit vector `dir` (voxel space) with the sampled box
     /// `[0, n−1]³` (from the origin on: `t ≥ 0`), for jitter `j`; `None` when it misses.
     pub fn setup(&self, origin: [f64; 3], dir: [f64; 3], j: f32) -> Option<RaySetup> {
-        let o = origin.map(|v| v as f32);
+        self.setup_along(origin, &self.direction(dir), j)
+    }
+
+    /// The per-direction part of [`Kernel::setup`]: what every ray along `dir` shares (one per frame for
+    /// parallel rays).
+    pub fn direction(&self, dir: [f64; 3]) -> RayDirection {
         let dir = dir.map(|v| v as f32);
-        let d_fix = fixed_step(dir, self.step);
+        // Axes the ray runs parallel to (zero in f32) get no inverse and a face that is never nearest.
+        let inv_dir = dir.map(|d| if d == 0.0 { 0.0 } else { 1.0 / d });
+        RayDirection {
+            source: dir,
+            d_fix: fixed_step(dir, self.step),
+            inv_dir,
+            inv_step: 1.0 / self.step,
+            exit_a: inv_dir.map(|v| v / self.step),
+            far: dir.map(|d| (d > 0.0) as i32),
+        }
+    }
+
+    /// [`Kernel::setup`] for a ray along the direction `d` (from [`Kernel::direction`]).
+    pub fn setup_along(&self, origin: [f64; 3], d: &RayDirection, j: f32) -> Option<RaySetup> {
+        let o = origin.map(|v| v as f32);
+        let dir = d.source;
+        let d_fix = d.d_fix;
         let (mut t_in, mut t_out) = (f32::NEG_INFINITY, f32::INFINITY);
         for i in 0..3 {
             let hi = (self.dims[i] - 1) as f32;
@@ -218,7 +253,7 @@ impl Kernel<'_> {
                 }
                 continue;
             }
-            let inv = 1.0 / dir[i];
+            let inv = d.inv_dir[i];
             let (a, b) = ((0.0 - o[i]) * inv, (hi - o[i]) * inv);
             t_in = t_in.max(a.min(b));
             t_out = t_out.min(a.max(b));
@@ -262,14 +297,11 @@ impl Kernel<'_> {
         if k_end == 0 {
             return None;
         }
-        // Axes the ray runs parallel to (zero in f32) get no inverse and a face that is never nearest.
-        let inv_step = 1.0 / self.step;
-        let inv_dir = dir.map(|d| if d == 0.0 { 0.0 } else { 1.0 / d });
         let exit_b = std::array::from_fn(|i| {
             if dir[i] == 0.0 {
                 -1e30
             } else {
-                (o[i] * inv_dir[i] + t0) * inv_step + j
+                (o[i] * d.inv_dir[i] + t0) * d.inv_step + j
             }
         });
         Some(RaySetup {
@@ -277,9 +309,9 @@ impl Kernel<'_> {
             k_end,
             p0,
             d_fix,
-            exit_a: inv_dir.map(|v| v / self.step),
+            exit_a: d.exit_a,
             exit_b,
-            far: dir.map(|d| (d > 0.0) as i32),
+            far: d.far,
         })
     }
 

@@ -282,6 +282,8 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     // Rays not finished yet: only the rays of a pass's queue can finish during it.
     let mut unfinished = 0usize;
     let c = &mut sc.counters;
+    // Rays along one direction (all of a parallel projection's) share its constants.
+    let mut along: Option<([f64; 3], crate::kernel::RayDirection)> = None;
     for py in rect.y0..=rect.y1 {
         for px in rect.x0..=rect.x1 {
             c.rays += 1;
@@ -290,8 +292,16 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                 .map(|sd| jitter(px as usize, py as usize, sd))
                 .unwrap_or(0.0);
             let (origin, dir) = camera.ray(px as usize, py as usize);
+            let d = match along {
+                Some((last, d)) if last == dir => d,
+                _ => {
+                    let d = k.direction(dir);
+                    along = Some((dir, d));
+                    d
+                }
+            };
             let mut ray = Ray {
-                setup: match k.setup(origin, dir, j) {
+                setup: match k.setup_along(origin, &d, j) {
                     Some(r) => r,
                     None => {
                         sc.rays.push(Ray::missed(px as u32, py as u32));
