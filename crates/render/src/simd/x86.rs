@@ -341,8 +341,8 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn gather_u16x2(self, t: &[u16], o: usize, i: I16, m: M16) -> I16 {
-        let (lo, hi) = pair_bounds(t.len(), o);
-        // SAFETY: AVX-512F. `o ≤ len − 2` (checked by `pair_bounds`), so `t.as_ptr() + o` is in bounds;
+        let (lo, hi) = span_bounds(t.len(), o, 2);
+        // SAFETY: AVX-512F. `o ≤ len − 2` (checked by `span_bounds`), so `t.as_ptr() + o` is in bounds;
         // indices are clamped to [lo, hi], so every active lane reads the four bytes at `o + i` and
         // `o + i + 1`, both in `0..len` (byte offsets `2·i` stay within ±4 GiB of the base).
         I16(unsafe {
@@ -354,8 +354,8 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn gather_u16x4(self, t: &[u16], o: usize, i: I16, m: M16) -> (I16, I16) {
-        let (lo, hi) = quad_bounds(t.len(), o);
-        // SAFETY: AVX-512F. `o ≤ len − 4` (checked by `quad_bounds`), so `t.as_ptr() + o` is in bounds;
+        let (lo, hi) = span_bounds(t.len(), o, 4);
+        // SAFETY: AVX-512F. `o ≤ len − 4` (checked by `span_bounds`), so `t.as_ptr() + o` is in bounds;
         // indices are clamped to [lo, hi], so every active lane reads the eight bytes at `o + i ..= o + i + 3`,
         // all in `0..len` (byte offsets `2·i` stay within ±4 GiB of the base); masked-off lanes read nothing.
         unsafe {
@@ -389,29 +389,17 @@ impl Simd for Avx512 {
     }
 }
 
-/// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i ..= o + i + 3` lie in a slice of
-/// `len`, as `i32` (clamped to what `i32` holds).
-///
-/// # Panics
-/// When `len < 4` or `o > len − 4`.
-#[inline(always)]
-fn quad_bounds(len: usize, o: usize) -> (i32, i32) {
-    assert!(len >= 4 && o <= len - 4);
-    let lo = (-(o as i64)).max(i32::MIN as i64) as i32;
-    let hi = ((len - 4 - o) as i64).min(i32::MAX as i64) as i32;
-    (lo, hi)
-}
 
-/// The range `[lo, hi]` of indices `i` relative to `o` for which `o + i` and `o + i + 1` lie in a slice of
-/// `len`, as `i32` (clamped to what `i32` holds).
+/// The range `[lo, hi]` of indices `i` relative to `o` for which the `n` elements `o + i .. o + i + n` lie in a
+/// slice of `len`, as `i32` (clamped to what `i32` holds).
 ///
 /// # Panics
-/// When `len < 2` or `o > len − 2`.
+/// When `len < n` or `o > len − n`.
 #[inline(always)]
-fn pair_bounds(len: usize, o: usize) -> (i32, i32) {
-    assert!(len >= 2 && o <= len - 2);
+fn span_bounds(len: usize, o: usize, n: usize) -> (i32, i32) {
+    assert!(len >= n && o <= len - n);
     let lo = (-(o as i64)).max(i32::MIN as i64) as i32;
-    let hi = ((len - 2 - o) as i64).min(i32::MAX as i64) as i32;
+    let hi = ((len - n - o) as i64).min(i32::MAX as i64) as i32;
     (lo, hi)
 }
 
@@ -703,7 +691,7 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn gather_u16x2(self, t: &[u16], o: usize, i: I8, m: M8) -> I8 {
-        let (lo, hi) = pair_bounds(t.len(), o);
+        let (lo, hi) = span_bounds(t.len(), o, 2);
         // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 2`, indices clamped to [lo, hi], so every active
         // lane reads two `u16` inside `t`.
         I8(unsafe {
@@ -715,7 +703,7 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn gather_u16x4(self, t: &[u16], o: usize, i: I8, m: M8) -> (I8, I8) {
-        let (lo, hi) = quad_bounds(t.len(), o);
+        let (lo, hi) = span_bounds(t.len(), o, 4);
         // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 4`, indices clamped to [lo, hi], so every active
         // lane reads four `u16` inside `t`; masked-off lanes (their 64-bit mask lanes widened from the 32-bit
         // ones) read nothing.
