@@ -389,7 +389,6 @@ impl Simd for Avx512 {
     }
 }
 
-
 /// The range `[lo, hi]` of indices `i` relative to `o` for which the `n` elements `o + i .. o + i + n` lie in a
 /// slice of `len`, as `i32` (clamped to what `i32` holds).
 ///
