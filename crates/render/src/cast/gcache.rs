@@ -8,6 +8,11 @@
 //! consecutive points at a time, whose neighbours are runs of consecutive voxels (plain vector loads); on the
 //! brick's faces a vector of points gathered through the window. The `done` bitmap is the paper's valid bits;
 //! a new brick pass clears it.
+//!
+//! The first sweep also prices the second. Where a chunk's samples are sparse (a small image, a long step),
+//! their cells need more grid points than the samples have corners, and the fill gives way: each sample's
+//! eight corners are then computed from its own 4³ voxels ([`super::sample::cell_corner_gradients`]), the
+//! values the cache would have held.
 
 use super::march::Samples;
 use super::sample::{self, WindowTables};
