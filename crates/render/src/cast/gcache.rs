@@ -36,6 +36,24 @@ const RUN_COST: usize = 8;
 const GATHER_COST: usize = 30;
 const SAMPLE_COST: usize = 38;
 
+/// The points of the runs of `lanes` consecutive grid points (from x = 1 on, the last one shorter) that are
+/// computed as one, of the row's points `todo`: a run pays when at least one point in [`RUN_SHARE`] of it is
+/// needed; fewer are gathered one by one.
+#[inline(always)]
+fn paying_runs(todo: u64, lanes: usize) -> u64 {
+    let mut runs = 0;
+    let mut x0 = 1;
+    while x0 <= 30 {
+        let n = lanes.min(31 - x0);
+        let run = ((1u64 << n) - 1) << x0;
+        if (todo & run).count_ones() as usize * RUN_SHARE >= n {
+            runs |= run;
+        }
+        x0 += n;
+    }
+    runs
+}
+
 /// One thread's cache.
 pub(crate) struct GradCache {
     /// Gradient components per grid point `x + 33·y + 1089·z`, padded by a vector at the end.
@@ -47,8 +65,9 @@ pub(crate) struct GradCache {
     /// Points to compute (packed `x | y << 8 | z << 16`) and their cache indices, padded by a vector.
     todo: Vec<i32>,
     todo_at: Vec<i32>,
-    /// A fill's rows with points to compute, and those points.
-    plan: Vec<(u32, u64)>,
+    /// A fill's rows with points to compute: the row, its points, and those of them in runs that pay
+    /// ([`paying_runs`]).
+    plan: Vec<(u32, u64, u64)>,
 }
 
 impl GradCache {
@@ -126,20 +145,11 @@ impl GradCache {
                 if todo == 0 {
                     continue;
                 }
-                self.plan.push((row as u32, todo));
-                // The runs sweep 2 will take (the rule below), the rest gathered.
-                let mut rest = todo;
-                let mut x0 = 1;
-                while x0 <= 30 {
-                    let n = lanes.min(31 - x0);
-                    let run = ((1u64 << n) - 1) << x0;
-                    if (rest & run).count_ones() as usize * RUN_SHARE >= n {
-                        run_points += n;
-                        rest &= !run;
-                    }
-                    x0 += n;
-                }
-                gathered += rest.count_ones() as usize;
+                // Runs computed as one, the rest gathered.
+                let runs = paying_runs(todo, lanes);
+                self.plan.push((row as u32, todo, runs));
+                run_points += runs.count_ones() as usize;
+                gathered += (todo & !runs).count_ones() as usize;
             }
         }
         self.cells.fill(0);
@@ -152,57 +162,53 @@ impl GradCache {
         let mut computed = 0u64;
         // Gathered points: interior ones from the front of `todo`, face ones from the back.
         let (mut n_in, mut n_face) = (0usize, 0usize);
-        for &(row, todo) in &self.plan {
+        for &(row, todo, runs) in &self.plan {
             let mut todo = todo;
             let row = row as usize;
             let (gy, gz) = (row % EDGE, row / EDGE);
-            {
-                self.done[row] |= todo;
-                let at = row * EDGE;
-                // Points 1 ..= 30 in runs of a vector, read with plain loads (the rows of the stencil may lie in
-                // neighbour bricks: their starts come from the window).
-                let mut rows = [[0usize; 3]; 3];
-                for (dz, r) in rows.iter_mut().enumerate() {
-                    for (dy, v) in r.iter_mut().enumerate() {
-                        let off = w.oy[gy + dy] as i64 + w.oz[gz + dz] as i64;
-                        *v = (w.origin as i64 + off) as usize;
-                    }
+            self.done[row] |= todo;
+            let at = row * EDGE;
+            // Points 1 ..= 30 in runs of a vector, read with plain loads (the rows of the stencil may lie in
+            // neighbour bricks: their starts come from the window).
+            let mut rows = [[0usize; 3]; 3];
+            for (dz, r) in rows.iter_mut().enumerate() {
+                for (dy, v) in r.iter_mut().enumerate() {
+                    let off = w.oy[gy + dy] as i64 + w.oz[gz + dz] as i64;
+                    *v = (w.origin as i64 + off) as usize;
                 }
-                let inner_row = (1..=30).contains(&gy) && (1..=30).contains(&gz);
-                let mut x0 = 1;
-                while x0 <= 30 {
-                    let n = lanes.min(31 - x0);
-                    let run = ((1u64 << n) - 1) << x0;
-                    // A run pays when enough of it is needed; fewer points are gathered one by one.
-                    let needed = (todo & run).count_ones() as usize;
-                    if needed * RUN_SHARE >= n && sample::row_fits(data.len(), &rows, x0, lanes) {
-                        let g = sample::gradients_row(s, data, &rows, x0, filter);
-                        // Only the run's lanes: the lanes after it may hold points computed before.
-                        for c in 0..3 {
-                            s.f_store_n(g[c], &mut self.g[c][at + x0..], n);
-                        }
-                        self.done[row] |= run;
-                        computed += n as u64;
-                        todo &= !run;
+            }
+            let inner_row = (1..=30).contains(&gy) && (1..=30).contains(&gz);
+            let mut x0 = 1;
+            while x0 <= 30 {
+                let n = lanes.min(31 - x0);
+                let run = ((1u64 << n) - 1) << x0;
+                if runs & run != 0 && sample::row_fits(data.len(), &rows, x0, lanes) {
+                    let g = sample::gradients_row(s, data, &rows, x0, filter);
+                    // Only the run's lanes: the lanes after it may hold points computed before.
+                    for c in 0..3 {
+                        s.f_store_n(g[c], &mut self.g[c][at + x0..], n);
                     }
-                    x0 += n;
+                    self.done[row] |= run;
+                    computed += n as u64;
+                    todo &= !run;
                 }
-                // The rest, gathered a vector at a time: points whose stencils stay inside the brick apart from
-                // those on its faces (which read through the window's tables).
-                let (y, z) = (gy as i32, gz as i32);
-                while todo != 0 {
-                    let x = todo.trailing_zeros() as i32;
-                    todo &= todo - 1;
-                    let packed = x | y << 8 | z << 16;
-                    if inner_row && (1..=30).contains(&x) {
-                        self.todo[n_in] = packed;
-                        self.todo_at[n_in] = (at as i32) + x;
-                        n_in += 1;
-                    } else {
-                        n_face += 1;
-                        self.todo[POINTS - n_face] = packed;
-                        self.todo_at[POINTS - n_face] = (at as i32) + x;
-                    }
+                x0 += n;
+            }
+            // The rest, gathered a vector at a time: points whose stencils stay inside the brick apart from
+            // those on its faces (which read through the window's tables).
+            let (y, z) = (gy as i32, gz as i32);
+            while todo != 0 {
+                let x = todo.trailing_zeros() as i32;
+                todo &= todo - 1;
+                let packed = x | y << 8 | z << 16;
+                if inner_row && (1..=30).contains(&x) {
+                    self.todo[n_in] = packed;
+                    self.todo_at[n_in] = (at as i32) + x;
+                    n_in += 1;
+                } else {
+                    n_face += 1;
+                    self.todo[POINTS - n_face] = packed;
+                    self.todo_at[POINTS - n_face] = (at as i32) + x;
                 }
             }
         }
