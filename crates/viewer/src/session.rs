@@ -260,7 +260,10 @@ fn frame_plan(rs: &RenderState, v: &ViewReq) -> (f64, f32) {
         .collect();
     let pixels: Vec<f64> = scales
         .iter()
-        .map(|s| frame_size(v, *s).0 as f64 * frame_size(v, *s).1 as f64)
+        .map(|&s| {
+            let (w, h) = frame_size(v, s);
+            w as f64 * h as f64
+        })
         .collect();
     let scale = match rs.pacing.choose(&pixels, INTERACTIVE_TARGET_S) {
         Some(i) => scales[i],
