@@ -63,15 +63,20 @@ pub fn peak() -> usize {
 
 #[cfg(test)]
 mod tests {
+    /// Other tests of this binary allocate and free on other threads meanwhile, so the counts are bounded
+    /// from below by what this test holds, not compared with a count taken before (which such a free can
+    /// undercut: it failed so once in CI).
     #[test]
     fn counts_an_allocation_against_the_system_allocator() {
         super::reset_peak();
-        let before = super::live();
         let v = vec![1u8; 10 << 20];
-        assert!(super::peak() >= before + (10 << 20));
+        assert!(super::live() >= 10 << 20);
         let mut w = v.clone();
         w.resize(20 << 20, 2);
-        assert!(super::peak() >= before + (30 << 20));
+        // Both held: 30 MiB live at least, and the peak never below what is live.
+        let live = super::live();
+        assert!(live >= 30 << 20, "{live}");
+        assert!(super::peak() >= live.min(30 << 20));
         assert_eq!(w[(20 << 20) - 1], 2);
         drop((v, w));
     }
