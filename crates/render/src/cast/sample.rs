@@ -317,10 +317,19 @@ pub(crate) fn gradients<S: Simd>(
     combine27(s, &n, filter)
 }
 
+/// The 32 entries of a window table from index `d` (at most `WINDOW_EDGE − 32`).
+#[inline(always)]
+fn window32(t: &[u32; brickcast_volume::WINDOW_EDGE], d: usize) -> &[u32; 32] {
+    const { assert!(brickcast_volume::WINDOW_EDGE >= 32 + 3) };
+    t[d..d + 32]
+        .try_into()
+        .unwrap_or_else(|_| unreachable!("a window table has 32 entries from every d ≤ 3"))
+}
+
 /// The gradients at the eight corners of the cells at brick-local `l` (each `0 ..= 31`) of the brick of window
 /// `w`, as [`gradients`] computes them at those grid points, from the 4³ voxels their stencils share: sixteen
-/// rows of four, each row one 64-bit read (27 reads per corner otherwise). `g[a][q]` is component `a` at corner
-/// `q` (offset `(q & 1, q >> 1 & 1, q >> 2 & 1)`).
+/// rows of four (twelve for central differences), each row one 64-bit read (27 reads per corner otherwise).
+/// `g[a][q]` is component `a` at corner `q` (offset `(q & 1, q >> 1 & 1, q >> 2 & 1)`).
 #[inline(always)]
 pub(crate) fn cell_corner_gradients<S: Simd>(
     s: S,
@@ -332,11 +341,13 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     m: S::M,
 ) -> [[S::F; 8]; 3] {
     let o = w.origin;
-    // Per axis, the offsets of local `l − 1 + d` (table index `l + d`), d = 0..4.
+    // Per axis, the offsets of local `l − 1 + d` (table index `l + d`), d = 0..4: `l` is below 32, so each d
+    // reads a 32-entry window of the table (a register lookup, not a gather). Inactive lanes get some entry;
+    // every read below is masked.
     let mut off = [[s.i_splat(0); 4]; 3];
     for a in 0..3 {
         for d in 0..4 {
-            off[a][d] = s.gather_u32(&tables[a], l[a] + s.i_splat(d as i32), m);
+            off[a][d] = s.table32(window32(&tables[a], d), l[a]);
         }
     }
     // A row's four voxels read from local x `l − 1` onwards, where x `l` lies at `off[0][1]`: exact while the
@@ -350,10 +361,16 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
         fix_any[d] = s.m_bits(fix[d]) != 0;
     }
     let zero = s.f_splat(0.0);
+    let central = filter == GradientFilter::Central;
     // v[dz][dy][dx]: the voxel at local `l − 1 + d`.
     let mut v = [[[zero; 4]; 4]; 4];
     for dz in 0..4 {
         for dy in 0..4 {
+            // Central differences never read the four rows at the block's edges in both y and z (a quarter of
+            // the reads, each its own cache line): they stay zero.
+            if central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3) {
+                continue;
+            }
             let row = off[1][dy] + off[2][dz];
             let (p, q) = s.gather_u16x4(data, o, row + x0, m);
             let (a, b) = split(s, p);
@@ -373,7 +390,7 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     let mut g = [[zero; 8]; 3];
     for q in 0..8 {
         let (cx, cy, cz) = (q & 1, (q >> 1) & 1, (q >> 2) & 1);
-        let r = if filter == GradientFilter::Central {
+        let r = if central {
             let half = s.f_splat(0.5);
             // (No closure: it would compile without the backend's instruction set.)
             [

@@ -211,6 +211,8 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn load_u16(self, t: &[u16], at: usize) -> Self::I;
     /// `t[i & 15]` per lane: a lookup in a table held in registers.
     fn table16(self, t: &[i32; 16], i: Self::I) -> Self::I;
+    /// `t[i & 31]` per lane: a lookup in a 32-entry table (two registers, one permute on AVX-512).
+    fn table32(self, t: &[u32; 32], i: Self::I) -> Self::I;
 
     /// `t[i]` per active lane.
     fn gather_f32(self, t: &[f32], i: Self::I, m: Self::M) -> Self::F;

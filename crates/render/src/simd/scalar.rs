@@ -218,6 +218,10 @@ impl Simd for Scalar {
         W(t[(i.0 & 15) as usize])
     }
     #[inline(always)]
+    fn table32(self, t: &[u32; 32], i: W) -> W {
+        W(t[(i.0 & 31) as usize] as i32)
+    }
+    #[inline(always)]
     fn gather_f32x2(self, t: &[f32], i: W) -> (f32, f32) {
         let at = (i.0 as u32 as usize).min(t.len() - 2);
         (t[at], t[at + 1])

@@ -125,6 +125,8 @@ fn compare<S: Simd>(s: S) {
         let (q0, q1) = s.gather_u16x4(&tu16, o, iv, m);
         let (q0, q1) = (il(q0), il(q1));
         let tb = il(s.table16(&t16, iv));
+        let t32: [u32; 32] = std::array::from_fn(|i| (i as u32).wrapping_mul(0x9e37_79b9));
+        let tb32 = il(s.table32(&t32, iv));
         let lu = il(s.load_u16(&tu16, 3));
         for l in 0..n {
             let w = super::scalar::W(idx[l]);
@@ -147,6 +149,7 @@ fn compare<S: Simd>(s: S) {
             let (r0, r1) = sc.gather_u16x4(&tu16, o, w, mb);
             assert_eq!((q0[l], q1[l]), (r0.0, r1.0), "gather_u16x4 {}", idx[l]);
             assert_eq!(tb[l], sc.table16(&t16, w).0, "table16");
+            assert_eq!(tb32[l], sc.table32(&t32, w).0, "table32 {}", idx[l]);
             assert_eq!(lu[l], tu16[3 + l] as i32, "load_u16");
         }
     }

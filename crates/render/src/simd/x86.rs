@@ -299,6 +299,16 @@ impl Simd for Avx512 {
         I16(unsafe { _mm512_permutexvar_epi32(i.0, _mm512_loadu_si512(t.as_ptr().cast())) })
     }
     #[inline(always)]
+    fn table32(self, t: &[u32; 32], i: I16) -> I16 {
+        // SAFETY: AVX-512F; `t` is 32 readable integers (two unaligned 64-byte loads); the two-source permute
+        // uses the low five bits of each index.
+        I16(unsafe {
+            let lo = _mm512_loadu_si512(t.as_ptr().cast());
+            let hi = _mm512_loadu_si512(t.as_ptr().add(16).cast());
+            _mm512_permutex2var_epi32(lo, i.0, hi)
+        })
+    }
+    #[inline(always)]
     fn gather_f32x2(self, t: &[f32], i: I16) -> (F16, F16) {
         assert!(t.len() >= 2 && t.len() <= i32::MAX as usize);
         // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte element read at
@@ -631,6 +641,25 @@ impl Simd for Avx2 {
             let eight = _mm256_set1_epi32(8);
             let upper = _mm256_cmpeq_epi32(_mm256_and_si256(i.0, eight), eight);
             _mm256_blendv_epi8(lo, hi, upper)
+        })
+    }
+    #[inline(always)]
+    fn table32(self, t: &[u32; 32], i: I8) -> I8 {
+        // Four eight-entry permutes (each uses the index's low three bits), chosen by bits 3 and 4.
+        // SAFETY: AVX2; `t` is 32 readable integers (four unaligned 32-byte loads).
+        I8(unsafe {
+            let p = t.as_ptr();
+            let q0 = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p.cast()), i.0);
+            let q1 = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p.add(8).cast()), i.0);
+            let q2 = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p.add(16).cast()), i.0);
+            let q3 = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p.add(24).cast()), i.0);
+            let eight = _mm256_set1_epi32(8);
+            let sixteen = _mm256_set1_epi32(16);
+            let b3 = _mm256_cmpeq_epi32(_mm256_and_si256(i.0, eight), eight);
+            let b4 = _mm256_cmpeq_epi32(_mm256_and_si256(i.0, sixteen), sixteen);
+            let low = _mm256_blendv_epi8(q0, q1, b3);
+            let high = _mm256_blendv_epi8(q2, q3, b3);
+            _mm256_blendv_epi8(low, high, b4)
         })
     }
     #[inline(always)]
