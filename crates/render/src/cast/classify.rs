@@ -1,7 +1,8 @@
 //! Stage 2 of a brick pass: the candidate samples of a chunk classified, whole vectors at a time.
 //!
-//! Per batch: the cell's corners, the CIC's range test (a cell found invisible is marked, and its samples
-//! dropped), the interpolated value and its opacity. Batches do not depend on one another, so their gathers
+//! First the samples in cells the CIC has marked are dropped (one gather of its bits per batch). Then per
+//! batch: the cell's corners, the range test (a cell found invisible is marked, and its samples dropped), the
+//! interpolated value and its opacity. Batches do not depend on one another, so their gathers
 //! overlap. The visible samples are kept, compacted in place: a batch is written at or before where it was
 //! read, so the writes never pass the reads.
 
@@ -26,6 +27,47 @@ fn range_invisible<S: Simd>(s: S, table: &OpacityTable, mn: S::F, mx: S::F, m: S
     s.i_eq(a, b) & m
 }
 
+/// Lanes whose cell's CIC bit is set in the brick's snapshot `bits` (1024 words, cell `x + 32y + 1024z` is bit
+/// `x` of word `y + 32z`).
+#[inline(always)]
+fn cic_marked<S: Simd>(s: S, bits: &[u32], l: &[S::I; 3], m: S::M) -> S::M {
+    let word = s.gather_u32(bits, l[1] + s.i_shl::<5>(l[2]), m);
+    let bit = s.i_shrv(word, l[0]) & s.i_splat(1);
+    s.i_eq(bit, s.i_splat(1)) & m
+}
+
+/// Drops the samples of `buf` whose cell the CIC has marked (`bits`, as [`cic_marked`] reads it), keeping the
+/// others in order (compacted in place: a batch is written at or before where it was read).
+#[inline(always)]
+fn drop_marked<S: Simd>(s: S, bits: &[u32], buf: &mut Samples, c: &mut Counters) {
+    let len = buf.len.min(super::march::CHUNK);
+    let c_key = &mut *buf.key;
+    let (c_fx, c_fy, c_fz) = (&mut *buf.fx, &mut *buf.fy, &mut *buf.fz);
+    let mut kept = 0;
+    let mut i = 0;
+    while i < len {
+        let n = S::LANES.min(len - i);
+        let m = s.m_first(n);
+        let key = s.i_load(&c_key[i..]);
+        let keep = m & !cic_marked(s, bits, &key_cell(s, key), m);
+        // Loaded before the stores below, which may overwrite them (`kept ≤ i`).
+        let f = [
+            s.f_load(&c_fx[i..]),
+            s.f_load(&c_fy[i..]),
+            s.f_load(&c_fz[i..]),
+        ];
+        s.i_store(s.i_compress(keep, key), &mut c_key[kept..]);
+        s.f_store(s.f_compress(keep, f[0]), &mut c_fx[kept..]);
+        s.f_store(s.f_compress(keep, f[1]), &mut c_fy[kept..]);
+        s.f_store(s.f_compress(keep, f[2]), &mut c_fz[kept..]);
+        let k = s.m_bits(keep).count_ones() as usize;
+        c.skipped_cic += (n - k) as u64;
+        kept += k;
+        i += n;
+    }
+    buf.len = kept;
+}
+
 /// Classifies the `buf.len` candidates of `buf` and keeps the visible ones (opacity above zero) with their
 /// value and opacity.
 #[inline(always)]
@@ -41,8 +83,11 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
     let zero = s.f_splat(0.0);
     let cic = SKIP == SKIP_ALL && bp.has_cic();
     if cic {
-        // Marks go into the pass's snapshot: taken now if stage 1 did not need it yet.
-        bp.cic_snapshot();
+        // The pass's snapshot (taken at its first chunk) holds the marks of earlier passes and chunks; marks
+        // of this chunk go into it.
+        if let Some(bits) = bp.cic_snapshot() {
+            drop_marked(s, bits, buf, c);
+        }
     }
     // The columns as separate borrows (their addresses stay in registers) and the length within a chunk (so that
     // every index below is in bounds by construction).

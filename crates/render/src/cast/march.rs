@@ -2,10 +2,11 @@
 //!
 //! Each lane holds a ray ([`RayLanes`]): its sample index and exact fixed-point position, advanced one sample
 //! per step. Per step every lane's sample is tested: in the brick, in a level-2 octree node that may be
-//! visible (a register lookup in the brick's 512 node bits), in a cell the CIC has not marked (one gather).
-//! The samples that pass are appended to the pass's [`Samples`], compacted, with their ray, cell and trilinear
-//! weights; nothing waits on what a gather returns and nothing branches on one ray, so steps follow each
-//! other without stalls. A lane whose ray leaves the brick hands it back — jumped through any transparent
+//! visible (a register lookup in the brick's 512 node bits). The samples that pass are appended to the pass's
+//! [`Samples`], compacted, with their ray, cell and trilinear weights; nothing reads memory but the lanes'
+//! state and nothing branches on one ray, so steps follow each other without stalls. (The CIC's test, a
+//! gather, is made on the appended samples by stage 2, whole vectors at a time: a third of the gathers it
+//! took per step here.) A lane whose ray leaves the brick hands it back — jumped through any transparent
 //! bricks that follow (the sample nearest to where it leaves the brick, then exact positions) — and takes the
 //! next ray of the brick's queue.
 
@@ -244,15 +245,6 @@ fn node_visible<S: Simd>(s: S, words: &[i32; 16], l: &[S::I; 3]) -> S::M {
     s.i_eq(bit, s.i_splat(1))
 }
 
-/// Lanes whose cell's CIC bit is set in the brick's snapshot `bits` (1024 words, cell `x + 32y + 1024z` is bit
-/// `x` of word `y + 32z`).
-#[inline(always)]
-fn cic_marked<S: Simd>(s: S, bits: &[u32], l: &[S::I; 3], m: S::M) -> S::M {
-    let word = s.gather_u32(bits, l[1] + s.i_shl::<5>(l[2]), m);
-    let bit = s.i_shrv(word, l[0]) & s.i_splat(1);
-    s.i_eq(bit, s.i_splat(1)) & m
-}
-
 /// Lanes of rays in flight through one brick pass ([`march_rays`]), spilled to arrays between calls.
 ///
 /// # Invariants
@@ -456,9 +448,6 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     let mut pending = 0u32;
     let batch = (S::LANES / 4).max(1);
     let mut ray_key = s.i_shl::<CELL_BITS>(id);
-    if SKIP == SKIP_ALL {
-        bp.cic_snapshot();
-    }
     // Projections: the brick's node table and the lanes' bounds (see `RayLanes::bound`).
     let node_table = if SKIP >= SKIP_OCTREE {
         bp.node_values.as_deref()
@@ -474,7 +463,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     let (out_fx, out_fy, out_fz) = (&mut *out.fx, &mut *out.fy, &mut *out.fz);
     let mut n = out.len;
     // Counted in registers, added once.
-    let (mut steps, mut skipped_octree, mut skipped_cic) = (0u64, 0u64, 0u64);
+    let (mut steps, mut skipped_octree) = (0u64, 0u64);
     let outcome = loop {
         if s.m_bits(live) == 0 {
             break Marched::Done;
@@ -531,13 +520,6 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
             }
             skipped_octree += (s.m_bits(stay) & !s.m_bits(act)).count_ones() as u64;
         }
-        if SKIP == SKIP_ALL {
-            if let Some(bits) = bp.cic.taken() {
-                let marked = cic_marked(s, bits, &l, act);
-                act = act & !marked;
-                skipped_cic += s.m_bits(marked).count_ones() as u64;
-            }
-        }
         // Appended whatever the mask (no branch on it): with no lane set, nothing counts.
         let key = ray_key | l[0] | s.i_shl::<5>(l[1]) | s.i_shl::<10>(l[2]);
         let f = [
@@ -561,7 +543,6 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     out.len = n;
     c.iterations += steps;
     c.skipped_octree += skipped_octree;
-    c.skipped_cic += skipped_cic;
     // Spill the lanes for the next call.
     st.live = s.m_bits(live);
     s.i_store(id, &mut st.id);
@@ -623,12 +604,6 @@ impl<'a> CicView<'a> {
             dirty: [0; 32],
             loaded: false,
         }
-    }
-    /// The snapshot as it is (taken by [`Self::bits`] before); `None` when the brick has no CIC.
-    #[inline(always)]
-    pub fn taken(&self) -> Option<&[u32]> {
-        debug_assert!(self.shared.is_none() || self.loaded);
-        self.shared.map(|_| &self.snapshot[..])
     }
     /// The snapshot, taken now if it was not yet; `None` when the brick has no CIC.
     #[inline(always)]
