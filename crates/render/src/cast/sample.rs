@@ -351,15 +351,8 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
         }
     }
     // A row's four voxels read from local x `l − 1` onwards, where x `l` lies at `off[0][1]`: exact while the
-    // four lie in one brick row. Lanes whose voxel `d` lies elsewhere (the brick's x faces, the volume's end)
-    // read that one on its own.
+    // four lie in one brick row.
     let x0 = off[0][1] - s.i_splat(1);
-    let mut fix = [s.m_first(0); 4];
-    let mut fix_any = [false; 4];
-    for d in [0, 2, 3] {
-        fix[d] = !s.i_eq(off[0][d], x0 + s.i_splat(d as i32)) & m;
-        fix_any[d] = s.m_bits(fix[d]) != 0;
-    }
     let zero = s.f_splat(0.0);
     let central = filter == GradientFilter::Central;
     // v[dz][dy][dx]: the voxel at local `l − 1 + d`.
@@ -371,19 +364,60 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
             if central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3) {
                 continue;
             }
-            let row = off[1][dy] + off[2][dz];
-            let (p, q) = s.gather_u16x4(data, o, row + x0, m);
+            let (p, q) = s.gather_u16x4(data, o, off[1][dy] + off[2][dz] + x0, m);
             let (a, b) = split(s, p);
             let (c, d) = split(s, q);
-            let mut vals = [a, b, c, d];
-            for x in [0, 2, 3] {
-                if fix_any[x] {
-                    let one = gather_u16(s, data, o, row + off[0][x], fix[x]);
-                    vals[x] = s.i_select(fix[x], one, vals[x]);
+            v[dz][dy] = [s.i_to_f(a), s.i_to_f(b), s.i_to_f(c), s.i_to_f(d)];
+        }
+    }
+    // Lanes whose voxel `dx` lies elsewhere (the brick's x faces, the volume's end: about one lane in ten)
+    // read it on their own, scalar reads set into the lane: a gather for them would cost as much as for all
+    // sixteen lanes.
+    let mut fix = [0u32; 4];
+    for dx in [0, 2, 3] {
+        fix[dx] = s.m_bits(!s.i_eq(off[0][dx], x0 + s.i_splat(dx as i32)) & m);
+    }
+    let mut fixing = fix[0] | fix[2] | fix[3];
+    if fixing != 0 {
+        // (No closure: it would compile without the backend's instruction set.)
+        let ox = [
+            s.i_lanes(off[0][0]),
+            [0; crate::simd::MAX_LANES],
+            s.i_lanes(off[0][2]),
+            s.i_lanes(off[0][3]),
+        ];
+        let oy = [
+            s.i_lanes(off[1][0]),
+            s.i_lanes(off[1][1]),
+            s.i_lanes(off[1][2]),
+            s.i_lanes(off[1][3]),
+        ];
+        let oz = [
+            s.i_lanes(off[2][0]),
+            s.i_lanes(off[2][1]),
+            s.i_lanes(off[2][2]),
+            s.i_lanes(off[2][3]),
+        ];
+        while fixing != 0 {
+            let j = fixing.trailing_zeros() as usize;
+            fixing &= fixing - 1;
+            let lane = s.m_from_bits(1 << j);
+            for dx in [0, 2, 3] {
+                if fix[dx] & (1 << j) == 0 {
+                    continue;
                 }
-            }
-            for x in 0..4 {
-                v[dz][dy][x] = s.i_to_f(vals[x]);
+                for dz in 0..4 {
+                    for dy in 0..4 {
+                        if central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3) {
+                            continue;
+                        }
+                        // In the storage by construction (the tables hold voxels of the volume).
+                        let at = o as i64 + (ox[dx][j] + oy[dy][j] + oz[dz][j]) as i64;
+                        debug_assert!(at >= 0 && (at as usize) < data.len());
+                        let one = data.get(at as usize).copied().unwrap_or(0) as f32;
+                        v[dz][dy][dx] = s.f_select(lane, s.f_splat(one), v[dz][dy][dx]);
+                    }
+                }
             }
         }
     }
