@@ -151,11 +151,15 @@ impl GradCache {
                 run_points += runs.count_ones() as usize;
                 gathered += (todo & !runs).count_ones() as usize;
             }
+            // The cost only grows: once over the samples' own, the rest of the plan cannot change the answer.
+            if run_points * RUN_COST + gathered * GATHER_COST > e.len * SAMPLE_COST {
+                break;
+            }
         }
         self.cells.fill(0);
         // Sparse samples (a small image, a long step) need more grid points than they have corners: then each
         // sample's eight corner gradients are cheaper computed from its own 4³ voxels.
-        if (run_points * RUN_COST + gathered * GATHER_COST) > e.len * SAMPLE_COST {
+        if run_points * RUN_COST + gathered * GATHER_COST > e.len * SAMPLE_COST {
             return None;
         }
         // Sweep 2: compute them.
