@@ -152,16 +152,23 @@ fn combine27(n: &[[[f32; 3]; 3]; 3], filter: GradientFilter) -> [f32; 3] {
         let corners = d[0][0] + d[0][2] + d[2][0] + d[2][2];
         (w[0] * d[1][1] + w[1] * edges + w[2] * corners) / norm
     };
-    let (w, norm) = match filter {
-        // Sobel: smoothing [1, 2, 1] on both other axes, derivative [−1, 0, 1]: 4·c + 2·e + 1·k over 2·16.
-        GradientFilter::Sobel => ([4.0, 2.0, 1.0], 32.0),
-        _ => ([1.0, INV_SQRT2, INV_SQRT3], NEUMANN_NORM),
-    };
+    let (w, norm) = line_weights(filter);
     [
         combine(&dx, w, norm),
         combine(&dy, w, norm),
         combine(&dz, w, norm),
     ]
+}
+
+/// The weights of [`combine27`]'s centre, edge and corner lines and its normalization (every backend's
+/// `combine27` takes them from here).
+#[inline(always)]
+pub(crate) fn line_weights(filter: GradientFilter) -> ([f32; 3], f32) {
+    match filter {
+        // Sobel: smoothing [1, 2, 1] on both other axes, derivative [−1, 0, 1]: 4·c + 2·e + 1·k over 2·16.
+        GradientFilter::Sobel => ([4.0, 2.0, 1.0], 32.0),
+        _ => ([1.0, INV_SQRT2, INV_SQRT3], NEUMANN_NORM),
+    }
 }
 
 #[cfg(test)]

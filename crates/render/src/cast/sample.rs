@@ -195,11 +195,6 @@ pub(crate) fn color_pre<S: Simd>(
     out
 }
 
-/// Neumann's weights of edge and corner neighbours, as [`crate::gradient`] has them.
-const INV_SQRT2: f32 = std::f32::consts::FRAC_1_SQRT_2;
-const INV_SQRT3: f32 = 0.577_350_26;
-const NEUMANN_NORM: f32 = 2.0 + 8.0 * INV_SQRT2 + 8.0 * INV_SQRT3;
-
 /// Sobel or Neumann from the 3³ neighbourhood `n[dz · 9 + dy · 3 + dx]` (offsets −1, 0, +1), in the operation
 /// order of the scalar `combine27`.
 #[inline(always)]
@@ -216,10 +211,7 @@ pub(crate) fn combine27<S: Simd>(s: S, n: &[S::F; 27], filter: GradientFilter) -
             dz[a][b] = n[18 + a * 3 + b] - n[a * 3 + b];
         }
     }
-    let (w, norm) = match filter {
-        GradientFilter::Sobel => ([4.0f32, 2.0, 1.0], 32.0f32),
-        _ => ([1.0, INV_SQRT2, INV_SQRT3], NEUMANN_NORM),
-    };
+    let (w, norm) = crate::gradient::line_weights(filter);
     let w = [s.f_splat(w[0]), s.f_splat(w[1]), s.f_splat(w[2])];
     let norm = s.f_splat(norm);
     [
