@@ -291,24 +291,23 @@ impl RayLanes {
     }
 }
 
-/// Where the ray `r` at sample `at` goes next for the pass over the brick at `base`: `Some(at)` when that
-/// sample lies in the brick (after jumping through transparent bricks, when skipping them); `None` when the ray
-/// ends first or lies in another brick that may be visible (its turn comes with that brick).
+/// Where `ray` at sample `at` goes next for the pass over the brick at `base`: `Some(at)` when that sample lies
+/// in the brick (after jumping through transparent bricks, when skipping them); `None` when the ray ends first
+/// or lies in another brick that may be visible (its turn comes with that brick), with `ray` moved there.
 #[inline(always)]
 fn enter<const SKIP: u8>(
     k: &Kernel,
     class: &brickcast_accel::Classification,
-    r: &RaySetup,
     mut at: u32,
     base: [i32; 3],
     ray: &mut Ray,
     c: &mut Counters,
 ) -> Option<u32> {
-    loop {
+    // Read in place (a copy of the setup would be stored and loaded again per ray).
+    let r = &ray.setup;
+    let ended = loop {
         if at >= r.k_end {
-            ray.ended = true;
-            ray.k = at;
-            return None;
+            break true;
         }
         let cell = cell_of(k.position(r, at));
         let local = [0, 1, 2].map(|i| cell[i] - base[i]);
@@ -321,8 +320,7 @@ fn enter<const SKIP: u8>(
                     continue;
                 }
             }
-            ray.k = at;
-            return None;
+            break false;
         }
         if SKIP >= SKIP_BRICKS && k.proj.is_some() {
             // A projection whose value this brick cannot change passes through it (its value is the one its
@@ -338,7 +336,79 @@ fn enter<const SKIP: u8>(
             // tried: a third of the steps on the chest CT, but the scalar jumps cost more than the steps.)
         }
         return Some(at);
+    };
+    ray.k = at;
+    ray.ended |= ended;
+    None
+}
+
+/// Neighbour bits of [`open_neighbours`] for the brick itself: never set (a ray leaving the brick is outside it).
+const SELF_NEIGHBOUR: i32 = 13;
+
+/// The bricks around the brick at brick coordinates `bc` (of `counts`) in which [`enter`], for a ray whose next
+/// sample lies there, stops without jumping: bit `(dx + 1) + 3 (dy + 1) + 9 (dz + 1)` for the neighbour at brick
+/// offset `(dx, dy, dz)`. Set for every neighbour in the grid when bricks are not skipped; when they are, for
+/// those that may be visible and that no label hides; never in projection frames (whether a brick is settled
+/// depends on the ray).
+pub(crate) fn open_neighbours(
+    k: &Kernel,
+    class: &brickcast_accel::Classification,
+    skip: u8,
+    bc: [usize; 3],
+    counts: [usize; 3],
+) -> u32 {
+    if skip >= SKIP_BRICKS && k.proj.is_some() {
+        return 0;
     }
+    let mut open = 0u32;
+    for n in 0..27 {
+        let d = [n % 3, n / 3 % 3, n / 9];
+        if n == SELF_NEIGHBOUR as usize {
+            continue;
+        }
+        // The neighbour's coordinates, `None` outside the grid.
+        let c: Option<Vec<usize>> = (0..3)
+            .map(|a| (bc[a] + d[a]).checked_sub(1).filter(|&v| v < counts[a]))
+            .collect();
+        let Some(c) = c else { continue };
+        let b = (c[2] * counts[1] + c[1]) * counts[0] + c[0];
+        if skip < SKIP_BRICKS || (class.brick_visible(b) && !k.labels_hide(b)) {
+            open |= 1 << n;
+        }
+    }
+    open
+}
+
+/// The lanes of `pending` (rays that left the brick, `exit` the brick-local cell of the sample they stopped at)
+/// that [`hand_back`] may finish without [`enter`]: the ray has ended, or its sample lies in a neighbour that
+/// `open` ([`open_neighbours`]) has.
+#[inline(always)]
+fn handed_directly<S: Simd>(
+    s: S,
+    open: u32,
+    exit: &[S::I; 3],
+    at: S::I,
+    kend: S::I,
+    pending: u32,
+) -> u32 {
+    let ended = !s.i_lt_u(at, kend);
+    // Per axis, the neighbour's offset plus one (0, 1 or 2) for local coordinates −32 ..= 63; a lane outside
+    // that range on any axis (only possible for steps longer than a brick) is not near.
+    let edge = s.i_splat(BRICK as i32);
+    let span = s.i_splat(3 * BRICK as i32);
+    let (x, y, z) = (exit[0] + edge, exit[1] + edge, exit[2] + edge);
+    let near = s.i_lt_u(x, span) & s.i_lt_u(y, span) & s.i_lt_u(z, span);
+    let (dx, dy, dz) = (
+        s.i_shr::<{ BRICK_SHIFT as u32 }>(x),
+        s.i_shr::<{ BRICK_SHIFT as u32 }>(y),
+        s.i_shr::<{ BRICK_SHIFT as u32 }>(z),
+    );
+    // dx + 3 dy + 9 dz, as shifts and adds.
+    let n = dx + dy + s.i_shl::<1>(dy) + dz + s.i_shl::<3>(dz);
+    let n = s.i_select(near, n, s.i_splat(SELF_NEIGHBOUR));
+    let one = s.i_splat(1);
+    let is_open = s.i_eq(s.i_shrv(s.i_splat(open as i32), n) & one, one);
+    pending & s.m_bits(ended | is_open)
 }
 
 /// Puts rays from `queue` into the free lanes of `st` (their current sample in the brick at `base`).
@@ -362,13 +432,13 @@ fn refill<const SKIP: u8>(
         if ray.finished() {
             continue;
         }
-        let r = ray.setup;
-        let Some(at) = enter::<SKIP>(k, class, &r, ray.k, base, ray, c) else {
+        let Some(at) = enter::<SKIP>(k, class, ray.k, base, ray, c) else {
             continue;
         };
+        let r = &ray.setup;
         c.march_calls += 1;
         let l = (!st.live).trailing_zeros() as usize;
-        let p = k.position(&r, at);
+        let p = k.position(r, at);
         st.id[l] = id as i32;
         st.at[l] = at as i32;
         st.kend[l] = r.k_end as i32;
@@ -448,6 +518,9 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     let mut pending = 0u32;
     let batch = (S::LANES / 4).max(1);
     let mut ray_key = s.i_shl::<CELL_BITS>(id);
+    // Per lane, the brick-local cell of the sample its ray stopped at when it left (lanes in `pending`).
+    let zero = s.i_splat(0);
+    let mut exit = [zero, zero, zero];
     // Projections: the brick's node table and the lanes' bounds (see `RayLanes::bound`).
     let node_table = if SKIP >= SKIP_OCTREE {
         bp.node_values.as_deref()
@@ -478,9 +551,14 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         // Rays leaving the brick or ending: their lanes stop (`at` frozen) and wait, so that the lanes are
         // handed back and refilled several at a time. (No branch on whether one left: a lane leaves every few
         // steps, at random, so such a branch would be mispredicted often.)
-        pending |= s.m_bits(live & !stay);
+        let leaving = live & !stay;
+        pending |= s.m_bits(leaving);
+        for a in 0..3 {
+            exit[a] = s.i_select(leaving, l[a], exit[a]);
+        }
         live = stay;
         if s.m_bits(live).count_ones() as usize <= S::LANES - batch && st.next < queue.len() {
+            let direct = handed_directly(s, bp.open, &exit, at, kend, pending);
             st.live = s.m_bits(live);
             s.i_store(id, &mut st.id);
             s.i_store(at, &mut st.at);
@@ -491,7 +569,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
                 s.i_store(dhi[a], &mut st.dhi[a]);
                 s.i_store(dlo[a], &mut st.dlo[a]);
             }
-            hand_back::<SKIP>(k, class, rays, st, pending, base, c);
+            hand_back::<SKIP>(k, class, rays, st, pending, direct, base, c);
             pending = 0;
             refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
             id = s.i_load(&st.id);
@@ -544,6 +622,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     c.iterations += steps;
     c.skipped_octree += skipped_octree;
     // Spill the lanes for the next call.
+    let direct = handed_directly(s, bp.open, &exit, at, kend, pending);
     st.live = s.m_bits(live);
     s.i_store(id, &mut st.id);
     s.i_store(at, &mut st.at);
@@ -554,30 +633,40 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         s.i_store(dhi[a], &mut st.dhi[a]);
         s.i_store(dlo[a], &mut st.dlo[a]);
     }
-    hand_back::<SKIP>(k, class, rays, st, pending, base, c);
+    hand_back::<SKIP>(k, class, rays, st, pending, direct, base, c);
     outcome
 }
 
 /// Hands back the rays of the lanes in `pending` (spilled in `st`, not live): each moves on from the sample
-/// where it left the brick, through any transparent bricks that follow.
+/// where it left the brick, through any transparent bricks that follow. Those in `direct`
+/// ([`handed_directly`]) stop at that sample (ended, or in a brick [`enter`] would stop in) without `enter`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn hand_back<const SKIP: u8>(
     k: &Kernel,
     class: &brickcast_accel::Classification,
     rays: &mut [Ray],
     st: &RayLanes,
     pending: u32,
+    direct: u32,
     base: [i32; 3],
     c: &mut Counters,
 ) {
     debug_assert_eq!(pending & st.live, 0);
+    debug_assert_eq!(direct & !pending, 0);
     let mut bits = pending;
     while bits != 0 {
         let lane = bits.trailing_zeros() as usize;
         bits &= bits - 1;
         let ray = &mut rays[st.id[lane] as usize];
-        let r = ray.setup;
-        let _ = enter::<SKIP>(k, class, &r, st.at[lane] as u32, base, ray, c);
+        if direct & (1 << lane) != 0 {
+            // What `enter` gives for this sample, without locating it again.
+            let at = st.at[lane] as u32;
+            ray.k = at;
+            ray.ended |= at >= st.kend[lane] as u32;
+            continue;
+        }
+        let _ = enter::<SKIP>(k, class, st.at[lane] as u32, base, ray, c);
     }
 }
 
@@ -672,6 +761,49 @@ mod tests {
             }
         }
         assert_eq!(nearest_index(1e30, 3, 9), 9);
+    }
+
+    /// `handed_directly` on lanes of random exit cells (inside and around the brick's neighbours), ends and
+    /// open neighbours, in every available backend, against the neighbour offsets computed in plain integers.
+    #[test]
+    fn handed_directly_finds_the_open_neighbour() {
+        struct Check(u64);
+        impl crate::simd::WithSimd for Check {
+            type Output = ();
+            fn with<S: Simd>(self, s: S) {
+                let mut rnd = brickcast_testing::uniform_rng(self.0);
+                let n = S::LANES;
+                for _ in 0..20_000 {
+                    let exit: [[i32; 16]; 3] = std::array::from_fn(|_| {
+                        std::array::from_fn(|_| (rnd() * 112.0) as i32 - 40)
+                    });
+                    let at: [i32; 16] = std::array::from_fn(|_| (rnd() * 8.0) as i32);
+                    let kend: [i32; 16] = std::array::from_fn(|_| (rnd() * 8.0) as i32);
+                    let open = (rnd() * (1u32 << 27) as f64) as u32 & !(1 << SELF_NEIGHBOUR);
+                    let pending = (rnd() * 65536.0) as u32 & ((1u64 << n) - 1) as u32;
+                    let v = [s.i_load(&exit[0]), s.i_load(&exit[1]), s.i_load(&exit[2])];
+                    let got = handed_directly(s, open, &v, s.i_load(&at), s.i_load(&kend), pending);
+                    let mut want = 0u32;
+                    for l in 0..n {
+                        let d = [0, 1, 2].map(|a| exit[a][l].div_euclid(BRICK as i32) + 1);
+                        let near = d.iter().all(|&d| (0..3).contains(&d));
+                        let bit = d[0] + 3 * d[1] + 9 * d[2];
+                        let ended = at[l] >= kend[l];
+                        if pending >> l & 1 == 1 && (ended || near && open >> bit & 1 == 1) {
+                            want |= 1 << l;
+                        }
+                    }
+                    assert_eq!(got, want, "{} lanes", n);
+                }
+            }
+        }
+        for isa in crate::simd::Isa::CONCRETE {
+            if !isa.available() {
+                brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
+                continue;
+            }
+            crate::simd::dispatch(isa, Check(0x5851_f42d_4c95_7f2d));
+        }
     }
 
     #[test]

@@ -67,6 +67,8 @@ pub(crate) struct BrickPass<'a> {
     /// Projection frames that skip by node values: per level-2 node,
     /// [`crate::project::Projector::node_entry`].
     pub node_values: Option<Box<[u32; 512]>>,
+    /// The neighbouring bricks a ray leaving this one stops in without a jump ([`march::open_neighbours`]).
+    pub open: u32,
 }
 
 impl<'a> BrickPass<'a> {
@@ -382,6 +384,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             words,
             cic,
             node_values,
+            open: march::open_neighbours(k, plan.class, ctx.skip, bc, plan.brick_counts),
         };
         sc.cache.begin_brick();
         if ctx.gc == GC_CELL {
