@@ -36,6 +36,13 @@ const RUN_COST: usize = 8;
 const GATHER_COST: usize = 30;
 const SAMPLE_COST: usize = 38;
 
+/// True when computing `run_points` grid points in runs and `gathered` one by one costs more than computing
+/// the eight corners of `samples` samples from their own voxels.
+#[inline(always)]
+fn over_samples_cost(run_points: usize, gathered: usize, samples: usize) -> bool {
+    run_points * RUN_COST + gathered * GATHER_COST > samples * SAMPLE_COST
+}
+
 /// The points of the runs of `lanes` consecutive grid points (from x = 1 on, the last one shorter) that are
 /// computed as one, of the row's points `todo`: a run pays when at least one point in [`RUN_SHARE`] of it is
 /// needed; fewer are gathered one by one.
@@ -152,14 +159,14 @@ impl GradCache {
                 gathered += (todo & !runs).count_ones() as usize;
             }
             // The cost only grows: once over the samples' own, the rest of the plan cannot change the answer.
-            if run_points * RUN_COST + gathered * GATHER_COST > e.len * SAMPLE_COST {
+            if over_samples_cost(run_points, gathered, e.len) {
                 break;
             }
         }
         self.cells.fill(0);
         // Sparse samples (a small image, a long step) need more grid points than they have corners: then each
         // sample's eight corner gradients are cheaper computed from its own 4³ voxels.
-        if run_points * RUN_COST + gathered * GATHER_COST > e.len * SAMPLE_COST {
+        if over_samples_cost(run_points, gathered, e.len) {
             return None;
         }
         // Sweep 2: compute them.

@@ -318,6 +318,14 @@ fn window32(t: &[u32; brickcast_volume::WINDOW_EDGE], d: usize) -> &[u32; 32] {
         .unwrap_or_else(|_| unreachable!("a window table has 32 entries from every d ≤ 3"))
 }
 
+/// True for the rows `(dy, dz)` of a cell's 4³ block that its corners' gradients never read: with central
+/// differences, the four at the block's edges in both y and z (a quarter of the reads, each its own cache
+/// line; they stay zero).
+#[inline(always)]
+fn unread_row(central: bool, dy: usize, dz: usize) -> bool {
+    central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3)
+}
+
 /// The gradients at the eight corners of the cells at brick-local `l` (each `0 ..= 31`) of the brick of window
 /// `w`, as [`gradients`] computes them at those grid points, from the 4³ voxels their stencils share: sixteen
 /// rows of four (twelve for central differences), each row one 64-bit read (27 reads per corner otherwise).
@@ -351,9 +359,7 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     let mut v = [[[zero; 4]; 4]; 4];
     for dz in 0..4 {
         for dy in 0..4 {
-            // Central differences never read the four rows at the block's edges in both y and z (a quarter of
-            // the reads, each its own cache line): they stay zero.
-            if central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3) {
+            if unread_row(central, dy, dz) {
                 continue;
             }
             let (p, q) = s.gather_u16x4(data, o, off[1][dy] + off[2][dz] + x0, m);
@@ -400,7 +406,7 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
                 }
                 for dz in 0..4 {
                     for dy in 0..4 {
-                        if central && (dy == 0 || dy == 3) && (dz == 0 || dz == 3) {
+                        if unread_row(central, dy, dz) {
                             continue;
                         }
                         // In the storage by construction (the tables hold voxels of the volume).
