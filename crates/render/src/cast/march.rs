@@ -367,10 +367,11 @@ pub(crate) fn open_neighbours(
             continue;
         }
         // The neighbour's coordinates, `None` outside the grid.
-        let c: Option<Vec<usize>> = (0..3)
-            .map(|a| (bc[a] + d[a]).checked_sub(1).filter(|&v| v < counts[a]))
-            .collect();
-        let Some(c) = c else { continue };
+        let at = |a: usize| (bc[a] + d[a]).checked_sub(1).filter(|&v| v < counts[a]);
+        let (Some(x), Some(y), Some(z)) = (at(0), at(1), at(2)) else {
+            continue;
+        };
+        let c = [x, y, z];
         let b = (c[2] * counts[1] + c[1]) * counts[0] + c[0];
         if skip < SKIP_BRICKS || (class.brick_visible(b) && !k.labels_hide(b)) {
             open |= 1 << n;

@@ -93,6 +93,9 @@ impl<'a> BrickPass<'a> {
 pub(crate) struct Scratch {
     /// The tile's rays, row by row.
     rays: Vec<Ray>,
+    /// Per ray of `rays`, whether it is finished as of the last brick pass (what building a pass's queue
+    /// reads: a byte per pixel instead of a ray's cache line).
+    finished: Vec<bool>,
     /// The unfinished rays that may cross the brick of the current pass.
     queue: Vec<u32>,
     lanes: march::RayLanes,
@@ -110,6 +113,7 @@ impl Scratch {
     fn new() -> Self {
         Self {
             rays: Vec::new(),
+            finished: Vec::new(),
             queue: Vec::new(),
             lanes: march::RayLanes::new(),
             samples: Samples::new(),
@@ -342,6 +346,8 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             sc.rays.push(ray);
         }
     }
+    sc.finished.clear();
+    sc.finished.extend(sc.rays.iter().map(Ray::finished));
     for &(b, brect) in &plan.bricks {
         if unfinished == 0 {
             break;
@@ -391,19 +397,25 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             sc.memo.clear(sc.rays.len());
         }
         sc.counters.bricks_visited += 1;
-        // The unfinished rays of the brick's pixels, row by row (the tile's rays are stored so).
+        // The unfinished rays of the brick's pixels, row by row (the tile's rays are stored so). Every pixel
+        // is written and the unfinished ones kept: no branch on which rays are finished (hard to predict).
+        let (x0, x1) = (brect.x0.max(rect.x0), brect.x1.min(rect.x1));
+        let (y0, y1) = (brect.y0.max(rect.y0), brect.y1.min(rect.y1));
         sc.queue.clear();
+        sc.queue.resize(((x1 - x0 + 1) * (y1 - y0 + 1)) as usize, 0);
         let tw = (rect.x1 - rect.x0 + 1) as usize;
-        for py in brect.y0.max(rect.y0)..=brect.y1.min(rect.y1) {
+        let mut n = 0;
+        for py in y0..=y1 {
             let row = (py - rect.y0) as usize * tw;
-            for px in brect.x0.max(rect.x0)..=brect.x1.min(rect.x1) {
+            for px in x0..=x1 {
                 let id = row + (px - rect.x0) as usize;
                 debug_assert_eq!((sc.rays[id].px, sc.rays[id].py), (px as u32, py as u32));
-                if !sc.rays[id].finished() {
-                    sc.queue.push(id as u32);
-                }
+                debug_assert_eq!(sc.finished[id], sc.rays[id].finished());
+                sc.queue[n] = id as u32;
+                n += !sc.finished[id] as usize;
             }
         }
+        sc.queue.truncate(n);
         sc.lanes.begin();
         loop {
             let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
@@ -436,12 +448,13 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         let (marked, snapshot) = bp.cic.finish();
         sc.counters.cic_marked += marked;
         sc.snapshot = Some(snapshot);
-        let rays = &sc.rays;
-        unfinished -= sc
-            .queue
-            .iter()
-            .filter(|&&i| rays[i as usize].finished())
-            .count();
+        // Only the rays of a pass's queue can finish during it.
+        for &i in &sc.queue {
+            if sc.rays[i as usize].finished() {
+                sc.finished[i as usize] = true;
+                unfinished -= 1;
+            }
+        }
     }
 }
 
