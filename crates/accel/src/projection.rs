@@ -103,16 +103,49 @@ impl Template {
     #[inline]
     pub fn place(&self, s: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
         let r = Rect {
-            x0: ((s[0] + self.u[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
-            x1: ((s[0] + self.u[1] + EPS_PIXELS)
-                .floor()
-                .min(width as f64 - 1.0)) as i32,
-            y0: ((s[1] + self.v[0] - EPS_PIXELS).ceil().max(0.0)) as i32,
-            y1: ((s[1] + self.v[1] + EPS_PIXELS)
-                .floor()
-                .min(height as f64 - 1.0)) as i32,
+            x0: (ceil(s[0] + self.u[0] - EPS_PIXELS).max(0.0)) as i32,
+            x1: (floor(s[0] + self.u[1] + EPS_PIXELS).min(width as f64 - 1.0)) as i32,
+            y0: (ceil(s[1] + self.v[0] - EPS_PIXELS).max(0.0)) as i32,
+            y1: (floor(s[1] + self.v[1] + EPS_PIXELS).min(height as f64 - 1.0)) as i32,
         };
         (r, (s[2] + self.depth - EPS_DEPTH) as f32)
+    }
+}
+
+/// Magnitude below which [`floor`] and [`ceil`] round through an integer conversion (`2^52`: every `f64` this
+/// small converts to `i64` exactly after truncation).
+const ROUND_BY_INT: f64 = 4_503_599_627_370_496.0;
+
+/// `v.floor()`, inline: the baseline x86-64 target has no rounding instruction, and the library call cost a
+/// tenth of the projection.
+#[inline(always)]
+fn floor(v: f64) -> f64 {
+    if v.abs() < ROUND_BY_INT {
+        let t = v as i64 as f64;
+        // Truncation rounds negative values up: one less where it did.
+        if t > v {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        // Already integral, infinite or NaN.
+        v.floor()
+    }
+}
+
+/// `v.ceil()`, inline (see [`floor`]).
+#[inline(always)]
+fn ceil(v: f64) -> f64 {
+    if v.abs() < ROUND_BY_INT {
+        let t = v as i64 as f64;
+        if t < v {
+            t + 1.0
+        } else {
+            t
+        }
+    } else {
+        v.ceil()
     }
 }
 
@@ -143,9 +176,8 @@ impl ZBuffer {
         for y in r.y0..=r.y1 {
             let row = &mut self.depth[y as usize * self.width..(y as usize + 1) * self.width];
             for z in &mut row[r.x0 as usize..=r.x1 as usize] {
-                if d < *z {
-                    *z = d;
-                }
+                // A select, not a conditional store: the loop vectorizes.
+                *z = if d < *z { d } else { *z };
             }
         }
     }
@@ -307,6 +339,44 @@ mod tests {
             m: [[0.9, -0.4, 0.2], [0.3, 0.5, -0.8], [0.31, 0.62, 0.72]],
             c: [300.3, 400.7, 2.0],
         }
+    }
+
+    /// The inline rounding equals the library's on every kind of value (equal as numbers: a zero's sign may
+    /// differ, which the pixel conversion after it does not see).
+    #[test]
+    fn inline_floor_and_ceil_equal_std() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON,
+            2.5,
+            -2.5,
+            1e9 + 0.25,
+            -1e9 - 0.25,
+            ROUND_BY_INT - 0.5,
+            -ROUND_BY_INT + 0.5,
+            ROUND_BY_INT,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        // A spread of fractions and magnitudes.
+        let mut x = 0.123_456_789f64;
+        for i in 0..2000 {
+            x = (x * 7919.0 + 0.317).fract();
+            values.push((x - 0.5) * 10f64.powi(i % 12));
+        }
+        for v in values {
+            assert_eq!(floor(v), v.floor(), "floor {v:e}");
+            assert_eq!(ceil(v), v.ceil(), "ceil {v:e}");
+        }
+        assert!(floor(f64::NAN).is_nan() && ceil(f64::NAN).is_nan());
     }
 
     /// The parallel projection fills exactly the buffer of the serial one, on any number of threads.
