@@ -91,10 +91,12 @@ impl<'a> BrickPass<'a> {
 
 /// Per-thread scratch, reused across tiles and frames ([`ScratchPool`]).
 pub(crate) struct Scratch {
-    /// The tile's rays, row by row.
+    /// The tile's rays that are traced (and, in projection frames, those that enter the volume), row by row.
     rays: Vec<Ray>,
-    /// Per ray of `rays`, whether it is finished as of the last brick pass (what building a pass's queue
-    /// reads: a byte per pixel instead of a ray's cache line).
+    /// Per pixel of the tile (row by row), its ray's index in `rays`, or [`NO_RAY`].
+    slot: Vec<u16>,
+    /// Per pixel of the tile, whether its ray is finished as of the last brick pass (true without a ray): what
+    /// building a pass's queue reads, a byte per pixel instead of a ray's cache line.
     finished: Vec<bool>,
     /// The unfinished rays that may cross the brick of the current pass.
     queue: Vec<u32>,
@@ -113,6 +115,7 @@ impl Scratch {
     fn new() -> Self {
         Self {
             rays: Vec::new(),
+            slot: Vec::new(),
             finished: Vec::new(),
             queue: Vec::new(),
             lanes: march::RayLanes::new(),
@@ -223,23 +226,25 @@ pub(crate) fn render(
                         rect,
                     },
                 );
+                let rays = &sc.rays;
                 let px = match k.proj {
                     Some(p) => sc
-                        .rays
+                        .slot
                         .iter()
-                        .map(|r| {
+                        .map(|&i| match rays.get(i as usize) {
                             // A ray that entered the volume has samples, even if none was traced.
-                            if r.setup.k_end > 0 {
-                                p.pixel(&r.proj)
-                            } else {
-                                [0.0; 4]
-                            }
+                            Some(r) if r.setup.k_end > 0 => p.pixel(&r.proj),
+                            _ => [0.0; 4],
                         })
                         .collect(),
                     None => sc
-                        .rays
+                        .slot
                         .iter()
-                        .map(|r| [r.acc[0], r.acc[1], r.acc[2], 1.0 - r.t])
+                        .map(|&i| match rays.get(i as usize) {
+                            Some(r) => [r.acc[0], r.acc[1], r.acc[2], 1.0 - r.t],
+                            // Missed, or no visible node on its way: nothing composited.
+                            None => [0.0; 4],
+                        })
                         .collect(),
                 };
                 (t, px, std::mem::take(&mut sc.counters))
@@ -285,14 +290,16 @@ impl WithSimd for TileJob<'_, '_> {
 fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect) {
     let (k, camera, plan, opts) = (ctx.k, ctx.camera, ctx.plan, ctx.opts);
     sc.rays.clear();
+    sc.slot.clear();
+    sc.finished.clear();
     // Rays not finished yet: only the rays of a pass's queue can finish during it.
     let mut unfinished = 0usize;
-    let c = &mut sc.counters;
+    // The tile's counts, added to the counters once.
+    let mut skipped_projection = 0u64;
     // Rays along one direction (all of a parallel projection's) share its constants.
     let mut along: Option<([f64; 3], crate::kernel::RayDirection)> = None;
     for py in rect.y0..=rect.y1 {
         for px in rect.x0..=rect.x1 {
-            c.rays += 1;
             let j = opts
                 .jitter
                 .map(|sd| jitter(px as usize, py as usize, sd))
@@ -306,48 +313,55 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                     d
                 }
             };
-            let mut ray = Ray {
-                setup: match k.setup_along(origin, &d, j) {
-                    Some(r) => r,
-                    None => {
-                        sc.rays.push(Ray::missed(px as u32, py as u32));
-                        continue;
+            let Some(r) = k.setup_along(origin, &d, j) else {
+                // Missed: no ray kept.
+                sc.slot.push(NO_RAY);
+                sc.finished.push(true);
+                continue;
+            };
+            let (mut k_start, mut ended) = (0, false);
+            if let Some(z) = &plan.zbuf {
+                let depth = z.depth[py as usize * z.width + px as usize];
+                if depth == f32::INFINITY {
+                    // No visible node projects onto this pixel: the ray is never traced.
+                    skipped_projection += r.k_end as u64;
+                    ended = true;
+                } else {
+                    // Start one sample before the first depth (margin for rounding).
+                    let k0 = crate::kernel::floor_f32((depth - r.t0) / k.step - j) - 1.0;
+                    if k0 > 0.0 {
+                        k_start = (k0 as u32).min(r.k_end);
+                        skipped_projection += k_start as u64;
                     }
-                },
-                k: 0,
+                }
+            }
+            sc.finished.push(ended);
+            // A ray never traced composites nothing: only a projection's pixel needs it (it entered).
+            if ended && k.proj.is_none() {
+                sc.slot.push(NO_RAY);
+                continue;
+            }
+            unfinished += !ended as usize;
+            // Tiles hold at most 128² pixels (the request checks): indices stay below `NO_RAY`.
+            debug_assert!(sc.rays.len() < NO_RAY as usize);
+            sc.slot.push(sc.rays.len() as u16);
+            sc.rays.push(Ray {
+                setup: r,
+                k: k_start,
                 acc: [0.0; 3],
                 t: 1.0,
                 proj: crate::project::ProjState::EMPTY,
                 px: px as u32,
                 py: py as u32,
-                ended: false,
+                ended,
                 opaque: false,
-            };
-            let r = ray.setup;
-            if let Some(z) = &plan.zbuf {
-                let depth = z.depth[py as usize * z.width + px as usize];
-                if depth == f32::INFINITY {
-                    // No visible node projects onto this pixel: the ray is never traced.
-                    c.skipped_projection += r.k_end as u64;
-                    ray.ended = true;
-                } else {
-                    // Start one sample before the first depth (margin for rounding).
-                    let k0 = crate::kernel::floor_f32((depth - r.t0) / k.step - j) - 1.0;
-                    if k0 > 0.0 {
-                        ray.k = (k0 as u32).min(r.k_end);
-                        c.skipped_projection += ray.k as u64;
-                    }
-                }
-            }
-            if !ray.ended {
-                c.rays_traced += 1;
-                unfinished += 1;
-            }
-            sc.rays.push(ray);
+            });
         }
     }
-    sc.finished.clear();
-    sc.finished.extend(sc.rays.iter().map(Ray::finished));
+    let c = &mut sc.counters;
+    c.rays += sc.slot.len() as u64;
+    c.rays_traced += unfinished as u64;
+    c.skipped_projection += skipped_projection;
     for &(b, brect) in &plan.bricks {
         if unfinished == 0 {
             break;
@@ -408,11 +422,14 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         for py in y0..=y1 {
             let row = (py - rect.y0) as usize * tw;
             for px in x0..=x1 {
-                let id = row + (px - rect.x0) as usize;
-                debug_assert_eq!((sc.rays[id].px, sc.rays[id].py), (px as u32, py as u32));
-                debug_assert_eq!(sc.finished[id], sc.rays[id].finished());
-                sc.queue[n] = id as u32;
-                n += !sc.finished[id] as usize;
+                let pixel = row + (px - rect.x0) as usize;
+                debug_assert!(sc
+                    .rays
+                    .get(sc.slot[pixel] as usize)
+                    .is_none_or(|r| (r.px, r.py) == (px as u32, py as u32)
+                        && r.finished() == sc.finished[pixel]));
+                sc.queue[n] = sc.slot[pixel] as u32;
+                n += !sc.finished[pixel] as usize;
             }
         }
         sc.queue.truncate(n);
@@ -450,13 +467,19 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         sc.snapshot = Some(snapshot);
         // Only the rays of a pass's queue can finish during it.
         for &i in &sc.queue {
-            if sc.rays[i as usize].finished() {
-                sc.finished[i as usize] = true;
+            let r = &sc.rays[i as usize];
+            if r.finished() {
+                sc.finished
+                    [(r.py as i32 - rect.y0) as usize * tw + (r.px as i32 - rect.x0) as usize] =
+                    true;
                 unfinished -= 1;
             }
         }
     }
 }
+
+/// [`Scratch::slot`] of a pixel without a ray.
+const NO_RAY: u16 = u16::MAX;
 
 /// Stages 2–4 on the chunk's samples, which it then empties.
 #[inline(always)]
@@ -489,29 +512,4 @@ fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool
     c.stage_cycles[3] += t3 - t2;
     buf.len = 0;
     opaque
-}
-
-impl Ray {
-    /// A pixel whose ray misses the volume.
-    fn missed(px: u32, py: u32) -> Self {
-        Ray {
-            setup: crate::kernel::RaySetup {
-                t0: 0.0,
-                k_end: 0,
-                p0: [0; 3],
-                d_fix: [0; 3],
-                exit_a: [0.0; 3],
-                exit_b: [0.0; 3],
-                far: [0; 3],
-            },
-            k: 0,
-            acc: [0.0; 3],
-            t: 1.0,
-            proj: crate::project::ProjState::EMPTY,
-            px,
-            py,
-            ended: true,
-            opaque: false,
-        }
-    }
 }
