@@ -127,6 +127,12 @@ impl Ray {
     pub fn finished(&self) -> bool {
         self.ended || self.opaque
     }
+    /// Leaves the ray at sample `at` for a later pass (`ended`: it has no samples left).
+    #[inline(always)]
+    fn stop_at(&mut self, at: u32, ended: bool) {
+        self.k = at;
+        self.ended |= ended;
+    }
 }
 
 /// How [`march_rays`] stopped.
@@ -337,8 +343,7 @@ fn enter<const SKIP: u8>(
         }
         return Some(at);
     };
-    ray.k = at;
-    ray.ended |= ended;
+    ray.stop_at(at, ended);
     None
 }
 
@@ -371,8 +376,8 @@ pub(crate) fn open_neighbours(
         let (Some(x), Some(y), Some(z)) = (at(0), at(1), at(2)) else {
             continue;
         };
-        let c = [x, y, z];
-        let b = (c[2] * counts[1] + c[1]) * counts[0] + c[0];
+        // The brick of the neighbour's first voxel.
+        let b = k.bricks.brick_of([x, y, z].map(|v| (v * BRICK) as i32));
         if skip < SKIP_BRICKS || (class.brick_visible(b) && !k.labels_hide(b)) {
             open |= 1 << n;
         }
@@ -663,8 +668,7 @@ fn hand_back<const SKIP: u8>(
         if direct & (1 << lane) != 0 {
             // What `enter` gives for this sample, without locating it again.
             let at = st.at[lane] as u32;
-            ray.k = at;
-            ray.ended |= at >= st.kend[lane] as u32;
+            ray.stop_at(at, at >= st.kend[lane] as u32);
             continue;
         }
         let _ = enter::<SKIP>(k, class, st.at[lane] as u32, base, ray, c);
