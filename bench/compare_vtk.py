@@ -347,7 +347,7 @@ def main():
     ap.add_argument("--step", type=float, default=0.5)
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--extra-steps", default="1,2,3,4,6,8",
+    ap.add_argument("--extra-steps", default="1,2,3,4,5,6,8",
                     help="brickcast also at these steps (voxels), for frame time at equal quality")
     ap.add_argument("--out", default=None, help="output folder (default: target/compare-vtk/NAME-TF)")
     ap.add_argument("--brickcast", default=None, help="a brickcast binary (default: build target/release)")
