@@ -232,9 +232,10 @@ pub(crate) fn render(
                         .slot
                         .iter()
                         .map(|&i| match rays.get(i as usize) {
-                            // A ray that entered the volume has samples, even if none was traced.
-                            Some(r) if r.setup.k_end > 0 => p.pixel(&r.proj),
-                            _ => [0.0; 4],
+                            // Every ray kept entered the volume (a miss keeps none): it has samples, even
+                            // if none was traced.
+                            Some(r) => p.pixel(&r.proj),
+                            None => [0.0; 4],
                         })
                         .collect(),
                     None => sc
