@@ -138,7 +138,7 @@ pub(crate) struct Kernel<'a> {
 /// stepping would reach, the cell is a shift and the weights are the fraction bits.
 pub(crate) const FIX_SHIFT: u32 = 32;
 /// Fixed-point units per voxel.
-const FIX_ONE: f64 = (1u64 << FIX_SHIFT) as f64;
+pub(crate) const FIX_ONE: f64 = (1u64 << FIX_SHIFT) as f64;
 
 /// `x.round() as i64` (halves away from zero), without the call into the C library that `f64::round` makes on
 /// CPUs without SSE4.1 (the x86-64 baseline). Below `2^52` the truncation and the fraction it leaves are exact;

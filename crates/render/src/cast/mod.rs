@@ -19,6 +19,7 @@ mod gcache;
 mod integrate;
 mod march;
 mod sample;
+mod setup;
 mod shade;
 
 use crate::camera::CameraModel;
@@ -101,6 +102,8 @@ pub(crate) struct Scratch {
     /// The unfinished rays that may cross the brick of the current pass.
     queue: Vec<u32>,
     lanes: march::RayLanes,
+    /// A row's rays being set up.
+    setup: setup::SetupLanes,
     samples: Samples,
     cache: GradCache,
     memo: CellMemo,
@@ -119,6 +122,7 @@ impl Scratch {
             finished: Vec::new(),
             queue: Vec::new(),
             lanes: march::RayLanes::new(),
+            setup: setup::SetupLanes::new(),
             samples: Samples::new(),
             cache: GradCache::new(),
             memo: CellMemo::new(),
@@ -286,6 +290,24 @@ impl WithSimd for TileJob<'_, '_> {
     }
 }
 
+/// The constants of the rays along `dir`: those of the last direction asked for when it is the same (all
+/// of a parallel projection's rays share one).
+#[inline(always)]
+fn direction_of(
+    k: &Kernel,
+    along: &mut Option<([f64; 3], crate::kernel::RayDirection)>,
+    dir: [f64; 3],
+) -> crate::kernel::RayDirection {
+    match *along {
+        Some((last, d)) if last == dir => d,
+        _ => {
+            let d = k.direction(dir);
+            *along = Some((dir, d));
+            d
+        }
+    }
+}
+
 /// One tile: its rays set up, then every brick that may hold their samples, in order.
 #[inline(always)]
 fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect) {
@@ -300,63 +322,87 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     // Rays along one direction (all of a parallel projection's) share its constants.
     let mut along: Option<([f64; 3], crate::kernel::RayDirection)> = None;
     for py in rect.y0..=rect.y1 {
-        for px in rect.x0..=rect.x1 {
-            let j = opts
-                .jitter
-                .map(|sd| jitter(px as usize, py as usize, sd))
-                .unwrap_or(0.0);
-            let (origin, dir) = camera.ray(px as usize, py as usize);
-            let d = match along {
-                Some((last, d)) if last == dir => d,
-                _ => {
-                    let d = k.direction(dir);
-                    along = Some((dir, d));
-                    d
+        let mut px0 = rect.x0 as usize;
+        while px0 <= rect.x1 as usize {
+            let n = (rect.x1 as usize + 1 - px0).min(setup::LANES);
+            // The chunk's rays: set up in lanes when they are parallel and nothing clips them, else one by one
+            // (as the scalar backend always does: its instruction set has no vector rounding).
+            let mut dirs = [[0.0f64; 3]; setup::LANES];
+            let mut parallel = S::LANES > 1 && k.clip.is_none();
+            for l in 0..n {
+                sc.setup.j[l] = match opts.jitter {
+                    Some(sd) => jitter(px0 + l, py as usize, sd),
+                    None => 0.0,
+                };
+                let (origin, dir) = camera.ray(px0 + l, py as usize);
+                for a in 0..3 {
+                    sc.setup.origin[a][l] = origin[a];
                 }
-            };
-            let Some(r) = k.setup_along(origin, &d, j) else {
-                // Missed: no ray kept.
-                sc.slot.push(NO_RAY);
-                sc.finished.push(true);
-                continue;
-            };
-            let (mut k_start, mut ended) = (0, false);
-            if let Some(z) = &plan.zbuf {
-                let depth = z.depth[py as usize * z.width + px as usize];
-                if depth == f32::INFINITY {
-                    // No visible node projects onto this pixel: the ray is never traced.
-                    skipped_projection += r.k_end as u64;
-                    ended = true;
+                dirs[l] = dir;
+                parallel &= dir == dirs[0];
+            }
+            let d0 = direction_of(k, &mut along, dirs[0]);
+            if parallel {
+                sc.setup.run::<{ setup::TRIMS }>(k, &d0, n);
+            }
+            for (l, &dir) in dirs.iter().enumerate().take(n) {
+                let (px, j) = ((px0 + l) as u32, sc.setup.j[l]);
+                let r = if parallel {
+                    sc.setup.get(&d0, l)
                 } else {
-                    // Start one sample before the first depth (margin for rounding).
-                    let k0 = crate::kernel::floor_f32((depth - r.t0) / k.step - j) - 1.0;
-                    if k0 > 0.0 {
-                        k_start = (k0 as u32).min(r.k_end);
-                        skipped_projection += k_start as u64;
+                    let d = direction_of(k, &mut along, dir);
+                    let o = [
+                        sc.setup.origin[0][l],
+                        sc.setup.origin[1][l],
+                        sc.setup.origin[2][l],
+                    ];
+                    k.setup_along(o, &d, j)
+                };
+                let Some(r) = r else {
+                    // Missed: no ray kept.
+                    sc.slot.push(NO_RAY);
+                    sc.finished.push(true);
+                    continue;
+                };
+                let (mut k_start, mut ended) = (0, false);
+                if let Some(z) = &plan.zbuf {
+                    let depth = z.depth[py as usize * z.width + px as usize];
+                    if depth == f32::INFINITY {
+                        // No visible node projects onto this pixel: the ray is never traced.
+                        skipped_projection += r.k_end as u64;
+                        ended = true;
+                    } else {
+                        // Start one sample before the first depth (margin for rounding).
+                        let k0 = crate::kernel::floor_f32((depth - r.t0) / k.step - j) - 1.0;
+                        if k0 > 0.0 {
+                            k_start = (k0 as u32).min(r.k_end);
+                            skipped_projection += k_start as u64;
+                        }
                     }
                 }
+                sc.finished.push(ended);
+                // A ray never traced composites nothing: only a projection's pixel needs it (it entered).
+                if ended && k.proj.is_none() {
+                    sc.slot.push(NO_RAY);
+                    continue;
+                }
+                unfinished += !ended as usize;
+                // Tiles hold at most 128² pixels (the request checks): indices stay below `NO_RAY`.
+                debug_assert!(sc.rays.len() < NO_RAY as usize);
+                sc.slot.push(sc.rays.len() as u16);
+                sc.rays.push(Ray {
+                    setup: r,
+                    k: k_start,
+                    acc: [0.0; 3],
+                    t: 1.0,
+                    proj: crate::project::ProjState::EMPTY,
+                    px,
+                    py: py as u32,
+                    ended,
+                    opaque: false,
+                });
             }
-            sc.finished.push(ended);
-            // A ray never traced composites nothing: only a projection's pixel needs it (it entered).
-            if ended && k.proj.is_none() {
-                sc.slot.push(NO_RAY);
-                continue;
-            }
-            unfinished += !ended as usize;
-            // Tiles hold at most 128² pixels (the request checks): indices stay below `NO_RAY`.
-            debug_assert!(sc.rays.len() < NO_RAY as usize);
-            sc.slot.push(sc.rays.len() as u16);
-            sc.rays.push(Ray {
-                setup: r,
-                k: k_start,
-                acc: [0.0; 3],
-                t: 1.0,
-                proj: crate::project::ProjState::EMPTY,
-                px: px as u32,
-                py: py as u32,
-                ended,
-                opaque: false,
-            });
+            px0 += n;
         }
     }
     let c = &mut sc.counters;
