@@ -424,7 +424,7 @@ fn refill<const SKIP: u8>(
     k: &Kernel,
     class: &brickcast_accel::Classification,
     rays: &mut [Ray],
-    queue: &[u32],
+    queue: &[i32],
     st: &mut RayLanes,
     lanes: usize,
     base: [i32; 3],
@@ -445,7 +445,7 @@ fn refill<const SKIP: u8>(
         c.march_calls += 1;
         let l = (!st.live).trailing_zeros() as usize;
         let p = k.position(r, at);
-        st.id[l] = id as i32;
+        st.id[l] = id;
         st.at[l] = at as i32;
         st.kend[l] = r.k_end as i32;
         if let Some(p) = k.proj {
@@ -475,7 +475,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
     k: &Kernel,
     class: &brickcast_accel::Classification,
     rays: &mut [Ray],
-    queue: &[u32],
+    queue: &[i32],
     st: &mut RayLanes,
     bp: &mut BrickPass,
     out: &mut Samples,

@@ -96,11 +96,13 @@ pub(crate) struct Scratch {
     rays: Vec<Ray>,
     /// Per pixel of the tile (row by row), its ray's index in `rays`, or [`NO_RAY`].
     slot: Vec<u16>,
-    /// Per pixel of the tile, whether its ray is finished as of the last brick pass (true without a ray): what
-    /// building a pass's queue reads, a byte per pixel instead of a ray's cache line.
-    finished: Vec<bool>,
-    /// The unfinished rays that may cross the brick of the current pass.
-    queue: Vec<u32>,
+    /// Per pixel of the tile, its ray's index while the ray is unfinished (as of the last brick pass), else
+    /// [`NO_RAY`]; padded by a vector of `NO_RAY`. What building a pass's queue reads, a vector of pixels at a
+    /// time, instead of the rays' cache lines.
+    live: Vec<u16>,
+    /// The unfinished rays that may cross the brick of the current pass (indices into `rays`), padded by a
+    /// vector.
+    queue: Vec<i32>,
     lanes: march::RayLanes,
     /// A row's rays being set up.
     setup: setup::SetupLanes,
@@ -119,7 +121,7 @@ impl Scratch {
         Self {
             rays: Vec::new(),
             slot: Vec::new(),
-            finished: Vec::new(),
+            live: Vec::new(),
             queue: Vec::new(),
             lanes: march::RayLanes::new(),
             setup: setup::SetupLanes::new(),
@@ -314,7 +316,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     let (k, camera, plan, opts) = (ctx.k, ctx.camera, ctx.plan, ctx.opts);
     sc.rays.clear();
     sc.slot.clear();
-    sc.finished.clear();
+    sc.live.clear();
     // Rays not finished yet: only the rays of a pass's queue can finish during it.
     let mut unfinished = 0usize;
     // The tile's counts, added to the counters once.
@@ -361,7 +363,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                 let Some(r) = r else {
                     // Missed: no ray kept.
                     sc.slot.push(NO_RAY);
-                    sc.finished.push(true);
+                    sc.live.push(NO_RAY);
                     continue;
                 };
                 let (mut k_start, mut ended) = (0, false);
@@ -380,16 +382,18 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                         }
                     }
                 }
-                sc.finished.push(ended);
                 // A ray never traced composites nothing: only a projection's pixel needs it (it entered).
                 if ended && k.proj.is_none() {
                     sc.slot.push(NO_RAY);
+                    sc.live.push(NO_RAY);
                     continue;
                 }
                 unfinished += !ended as usize;
                 // Tiles hold at most 128² pixels (the request checks): indices stay below `NO_RAY`.
                 debug_assert!(sc.rays.len() < NO_RAY as usize);
-                sc.slot.push(sc.rays.len() as u16);
+                let slot = sc.rays.len() as u16;
+                sc.slot.push(slot);
+                sc.live.push(if ended { NO_RAY } else { slot });
                 sc.rays.push(Ray {
                     setup: r,
                     k: k_start,
@@ -405,6 +409,8 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             px0 += n;
         }
     }
+    // (The padding: a vector load at the last pixel stays in bounds.)
+    sc.live.resize(sc.slot.len() + S::LANES, NO_RAY);
     let c = &mut sc.counters;
     c.rays += sc.slot.len() as u64;
     c.rays_traced += unfinished as u64;
@@ -458,27 +464,36 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             sc.memo.clear(sc.rays.len());
         }
         sc.counters.bricks_visited += 1;
-        // The unfinished rays of the brick's pixels, row by row (the tile's rays are stored so). Every pixel
-        // is written and the unfinished ones kept: no branch on which rays are finished (hard to predict).
+        // The unfinished rays of the brick's pixels, row by row (the tile's rays are stored so), a vector of
+        // pixels at a time: no branch on which rays are finished (hard to predict).
         let (x0, x1) = (brect.x0.max(rect.x0), brect.x1.min(rect.x1));
         let (y0, y1) = (brect.y0.max(rect.y0), brect.y1.min(rect.y1));
+        let row_len = (x1 - x0 + 1) as usize;
         sc.queue.clear();
-        sc.queue.resize(((x1 - x0 + 1) * (y1 - y0 + 1)) as usize, 0);
+        sc.queue
+            .resize(row_len * (y1 - y0 + 1) as usize + S::LANES, 0);
         let tw = (rect.x1 - rect.x0 + 1) as usize;
+        let no_ray = s.i_splat(NO_RAY as i32);
         let mut n = 0;
         for py in y0..=y1 {
-            let row = (py - rect.y0) as usize * tw;
-            for px in x0..=x1 {
-                let pixel = row + (px - rect.x0) as usize;
-                debug_assert!(sc
-                    .rays
-                    .get(sc.slot[pixel] as usize)
-                    .is_none_or(|r| (r.px, r.py) == (px as u32, py as u32)
-                        && r.finished() == sc.finished[pixel]));
-                sc.queue[n] = sc.slot[pixel] as u32;
-                n += !sc.finished[pixel] as usize;
+            let row = (py - rect.y0) as usize * tw + (x0 - rect.x0) as usize;
+            let mut i = 0;
+            while i < row_len {
+                let m = S::LANES.min(row_len - i);
+                let ids = s.load_u16(&sc.live, row + i);
+                let keep = s.m_first(m) & !s.i_eq(ids, no_ray);
+                s.i_store(s.i_compress(keep, ids), &mut sc.queue[n..]);
+                n += s.m_bits(keep).count_ones() as usize;
+                i += m;
             }
         }
+        debug_assert!((y0..=y1).all(|py| (x0..=x1).all(|px| {
+            let pixel = (py - rect.y0) as usize * tw + (px - rect.x0) as usize;
+            let (id, live) = (sc.slot[pixel], sc.live[pixel]);
+            sc.rays.get(id as usize).is_none_or(|r| {
+                (r.px, r.py) == (px as u32, py as u32) && r.finished() == (live == NO_RAY)
+            }) && (live == NO_RAY || live == id)
+        })));
         sc.queue.truncate(n);
         sc.lanes.begin();
         loop {
@@ -516,9 +531,8 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         for &i in &sc.queue {
             let r = &sc.rays[i as usize];
             if r.finished() {
-                sc.finished
-                    [(r.py as i32 - rect.y0) as usize * tw + (r.px as i32 - rect.x0) as usize] =
-                    true;
+                sc.live[(r.py as i32 - rect.y0) as usize * tw + (r.px as i32 - rect.x0) as usize] =
+                    NO_RAY;
                 unfinished -= 1;
             }
         }
