@@ -133,6 +133,33 @@ pub(crate) struct Kernel<'a> {
     pub labels: Option<&'a crate::labels::LabelLook<'a>>,
 }
 
+#[cfg(test)]
+impl<'a> Kernel<'a> {
+    /// A kernel for tests of the ray lattice: post-classification, no shading, no projection, nothing clipped.
+    pub(crate) fn plain(
+        bricks: &'a BrickAccess<'a>,
+        lut: &'a Lut,
+        dims: [i32; 3],
+        step: f32,
+    ) -> Self {
+        Kernel {
+            bricks,
+            dims,
+            lut,
+            mode: ClassifyMode::Post,
+            filter: GradientFilter::Central,
+            shade: None,
+            step,
+            ert: 0.99,
+            proj: None,
+            stats: None,
+            clip: None,
+            iso: None,
+            labels: None,
+        }
+    }
+}
+
 /// Sample positions are fixed point: `2^FIX_SHIFT` units per voxel in an `i64` (32.32). Position `k` is
 /// `p0 + k · d_fix` in exact integer arithmetic, so a ray located after a jump lands on exactly the point that
 /// stepping would reach, the cell is a shift and the weights are the fraction bits.
@@ -688,21 +715,7 @@ mod tests {
             let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             d = d.map(|c: f64| c / n);
             let dir = d.map(|c| c as f32);
-            let k = Kernel {
-                bricks: &bricks,
-                dims,
-                lut: &lut,
-                mode: ClassifyMode::Post,
-                filter: GradientFilter::Central,
-                shade: None,
-                step,
-                ert: 0.99,
-                proj: None,
-                stats: None,
-                clip: None,
-                iso: None,
-                labels: None,
-            };
+            let k = Kernel::plain(&bricks, &lut, dims, step);
             // Origins 50 voxels back from points in and around the box (integer points graze faces).
             let target = if case % 3 == 0 {
                 [0, 1, 2].map(|i| (rnd() * dims[i] as f64).floor())

@@ -213,10 +213,8 @@ impl SetupLanes {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gradient::GradientFilter;
     use crate::simd::{dispatch, Isa, Simd, WithSimd};
     use crate::tf::{Lut, TransferFunction};
-    use brickcast_accel::ClassifyMode;
     use brickcast_volume::BrickAccess;
 
     /// Rows of parallel rays set up in lanes against [`Kernel::setup_along`], ray by ray.
@@ -298,21 +296,7 @@ mod tests {
         let tf = TransferFunction::preset("ct-bone").unwrap();
         let lut = Lut::new(&tf, &v, 0.5);
         for (i, step) in [0.5f32, 1.0, 0.125, 0.3, 4.0].into_iter().enumerate() {
-            let k = Kernel {
-                bricks: &bricks,
-                dims,
-                lut: &lut,
-                mode: ClassifyMode::Post,
-                filter: GradientFilter::Central,
-                shade: None,
-                step,
-                ert: 0.99,
-                proj: None,
-                stats: None,
-                clip: None,
-                iso: None,
-                labels: None,
-            };
+            let k = Kernel::plain(&bricks, &lut, dims, step);
             for isa in Isa::CONCRETE {
                 if !isa.available() {
                     eprintln!("{}: not on this CPU, skipped", isa.name());
