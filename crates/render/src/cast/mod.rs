@@ -353,12 +353,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
                     sc.setup.get(&d0, l)
                 } else {
                     let d = direction_of(k, &mut along, dir);
-                    let o = [
-                        sc.setup.origin[0][l],
-                        sc.setup.origin[1][l],
-                        sc.setup.origin[2][l],
-                    ];
-                    k.setup_along(o, &d, j)
+                    k.setup_along(sc.setup.ray_origin(l), &d, j)
                 };
                 let Some(r) = r else {
                     // Missed: no ray kept.

@@ -188,7 +188,9 @@ impl SetupLanes {
         slow
     }
 
-    fn ray_origin(&self, l: usize) -> [f64; 3] {
+    /// Lane `l`'s ray origin.
+    #[inline(always)]
+    pub fn ray_origin(&self, l: usize) -> [f64; 3] {
         [self.origin[0][l], self.origin[1][l], self.origin[2][l]]
     }
 
@@ -270,8 +272,7 @@ mod tests {
                     lanes.run::<TRIMS>(k, &dir, n);
                 }
                 for l in 0..n {
-                    let o = [lanes.origin[0][l], lanes.origin[1][l], lanes.origin[2][l]];
-                    let want = k.setup_along(o, &dir, lanes.j[l]);
+                    let want = k.setup_along(lanes.ray_origin(l), &dir, lanes.j[l]);
                     let got = lanes.get(&dir, l);
                     assert_eq!(
                         format!("{got:?}"),
