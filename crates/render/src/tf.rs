@@ -442,12 +442,9 @@ pub struct Lut {
     pub lo: u16,
     /// Opacity per entry, corrected for the step.
     pub alpha: Vec<f32>,
-    /// Red per entry.
-    pub red: Vec<f32>,
-    /// Green per entry.
-    pub green: Vec<f32>,
-    /// Blue per entry.
-    pub blue: Vec<f32>,
+    /// Colour per entry, interleaved: red, green and blue of entry `i` at `3i`, `3i + 1`, `3i + 2` (an entry and
+    /// the next are six consecutive floats, one load per lane), then two floats of padding.
+    pub rgb: Vec<f32>,
     /// Sample distance the opacity is corrected for, in voxels.
     pub step: f32,
 }
@@ -462,9 +459,7 @@ impl Lut {
         let mut lut = Self {
             lo,
             alpha: Vec::with_capacity(n + 1),
-            red: Vec::with_capacity(n + 1),
-            green: Vec::with_capacity(n + 1),
-            blue: Vec::with_capacity(n + 1),
+            rgb: Vec::with_capacity(3 * (n + 1) + 2),
             step,
         };
         let floor = |v: f32| if v < LUT_FLOOR { 0.0 } else { v };
@@ -479,25 +474,25 @@ impl Lut {
             };
             lut.alpha.push(floor(corrected as f32));
             let c = tf.rgb(x).map(|c| floor(c as f32));
-            lut.red.push(c[0]);
-            lut.green.push(c[1]);
-            lut.blue.push(c[2]);
+            lut.rgb.extend_from_slice(&c);
         }
-        for t in [&mut lut.alpha, &mut lut.red, &mut lut.green, &mut lut.blue] {
-            t.push(t[n - 1]);
-        }
+        // One entry more, a copy of the last (so that entry `i + 1` exists for every value), and the padding.
+        lut.alpha.push(lut.alpha[n - 1]);
+        let last = lut.rgb.len() - 3;
+        lut.rgb.extend_from_within(last..);
+        lut.rgb.extend_from_slice(&[0.0; 2]);
         lut
     }
 
     /// The colour of entry `i`.
     #[inline(always)]
     pub fn rgb(&self, i: usize) -> [f32; 3] {
-        [self.red[i], self.green[i], self.blue[i]]
+        [self.rgb[3 * i], self.rgb[3 * i + 1], self.rgb[3 * i + 2]]
     }
 
     /// Bytes of the table.
     pub fn bytes(&self) -> u64 {
-        (self.alpha.len() * 16) as u64
+        ((self.alpha.len() + self.rgb.len()) * 4) as u64
     }
 }
 

@@ -118,8 +118,18 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         }
         let v = sample::corners(s, data, &bp.window, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
-        if cic {
-            let inv = range_invisible(s, table, mn, mx, act);
+        let (val, a) = match k.mode {
+            ClassifyMode::Post => sample::classify_post(s, k.lut, &vf, mn, mx, &f),
+            ClassifyMode::Pre => {
+                let a = sample::classify_pre(s, k.lut, &v, &f, act);
+                (a, a)
+            }
+        };
+        // A lane with positive opacity has a visible value in its corners' range (post: the table entries it
+        // interpolates lie in it; pre: a corner's own value does), so only the others need the range test.
+        let unseen = act & !s.f_gt(a, zero);
+        if cic && s.m_bits(unseen) != 0 {
+            let inv = range_invisible(s, table, mn, mx, unseen);
             let inv_bits = s.m_bits(inv);
             if inv_bits != 0 {
                 // Cells found invisible: marked for the samples and rays that follow.
@@ -134,13 +144,6 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
                 act = act & !inv;
             }
         }
-        let (val, a) = match k.mode {
-            ClassifyMode::Post => sample::classify_post(s, k.lut, &vf, mn, mx, &f),
-            ClassifyMode::Pre => {
-                let a = sample::classify_pre(s, k.lut, &v, &f, act);
-                (a, a)
-            }
-        };
         c.samples_taken += s.m_bits(act).count_ones() as u64;
         let vis = act & s.f_gt(a, zero);
         let vis_bits = s.m_bits(vis);

@@ -63,8 +63,10 @@ fn paying_runs(todo: u64, lanes: usize) -> u64 {
 
 /// One thread's cache.
 pub(crate) struct GradCache {
-    /// Gradient components per grid point `x + 33·y + 1089·z`, padded by a vector at the end.
-    pub g: [Vec<f32>; 3],
+    /// Gradients per grid point `p = x + 33·y + 1089·z`: component `c` at `3p + c` (a point and the next one in
+    /// x are six consecutive floats, one load per lane on AVX2), padded at the end for a vector of points and
+    /// for [`Simd::gather_f32x6`]'s reads.
+    g: Vec<f32>,
     /// Per row, the grid points computed in this pass.
     done: Vec<u64>,
     /// Cells the pending samples lie in: bit x of word `y + 32·z`.
@@ -79,9 +81,8 @@ pub(crate) struct GradCache {
 
 impl GradCache {
     pub fn new() -> Self {
-        let n = POINTS + crate::simd::MAX_LANES;
         Self {
-            g: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            g: vec![0.0; 3 * (POINTS + crate::simd::MAX_LANES) + 8],
             done: vec![0; ROWS],
             cells: vec![0; 32 * 32],
             todo: vec![0; POINTS + crate::simd::MAX_LANES],
@@ -195,9 +196,11 @@ impl GradCache {
                 let run = ((1u64 << n) - 1) << x0;
                 if runs & run != 0 && sample::row_fits(data.len(), &rows, x0, lanes) {
                     let g = sample::gradients_row(s, data, &rows, x0, filter);
-                    // Only the run's lanes: the lanes after it may hold points computed before.
-                    for c in 0..3 {
-                        s.f_store_n(g[c], &mut self.g[c][at + x0..], n);
+                    // Only the run's lanes, interleaved: the points after it may have been computed before.
+                    let g = [s.f_lanes(g[0]), s.f_lanes(g[1]), s.f_lanes(g[2])];
+                    let out = &mut self.g[3 * (at + x0)..][..3 * n];
+                    for (j, p) in out.chunks_exact_mut(3).enumerate() {
+                        p.copy_from_slice(&[g[0][j], g[1][j], g[2][j]]);
                     }
                     self.done[row] |= run;
                     computed += n as u64;
@@ -248,11 +251,10 @@ impl GradCache {
             let p = s.i_load(&self.todo[i..]);
             let g = [p & mask255, s.i_shr::<8>(p) & mask255, s.i_shr::<16>(p)];
             let grad = sample::gradients(s, data, w, tables, filter, &g, s.m_first(m));
-            for c in 0..3 {
-                let v = s.f_lanes(grad[c]);
-                for j in 0..m {
-                    self.g[c][self.todo_at[i + j] as usize] = v[j];
-                }
+            let v = [s.f_lanes(grad[0]), s.f_lanes(grad[1]), s.f_lanes(grad[2])];
+            for j in 0..m {
+                let at = 3 * self.todo_at[i + j] as usize;
+                self.g[at..at + 3].copy_from_slice(&[v[0][j], v[1][j], v[2][j]]);
             }
             i += m;
         }
@@ -263,17 +265,27 @@ impl GradCache {
     pub fn interpolate<S: Simd>(&self, s: S, l: &[S::I; 3], f: &[S::F; 3]) -> [S::F; 3] {
         // Grid point index x + 33y + 1089z, as shifts and adds.
         let ci = l[0] + s.i_shl::<5>(l[1]) + l[1] + s.i_shl::<10>(l[2]) + s.i_shl::<6>(l[2]) + l[2];
-        let c1 = ci + s.i_splat(EDGE as i32);
-        let c2 = ci + s.i_splat(ROWS as i32);
-        let c3 = ci + s.i_splat((ROWS + EDGE) as i32);
+        // Per corner pair (x, x + 1), both points' three components: floats `3p .. 3p + 6`.
+        let at = s.i_shl::<1>(ci) + ci;
+        let p = [
+            s.gather_f32x6(&self.g, at),
+            s.gather_f32x6(&self.g, at + s.i_splat(3 * EDGE as i32)),
+            s.gather_f32x6(&self.g, at + s.i_splat(3 * ROWS as i32)),
+            s.gather_f32x6(&self.g, at + s.i_splat(3 * (ROWS + EDGE) as i32)),
+        ];
         let mut out = [s.f_splat(0.0); 3];
         for c in 0..3 {
-            let t = &self.g[c];
-            let (v0, v1) = s.gather_f32x2(t, ci);
-            let (v2, v3) = s.gather_f32x2(t, c1);
-            let (v4, v5) = s.gather_f32x2(t, c2);
-            let (v6, v7) = s.gather_f32x2(t, c3);
-            out[c] = sample::trilerp::<S>(&[v0, v1, v2, v3, v4, v5, v6, v7], f);
+            let v = [
+                p[0][c],
+                p[0][c + 3],
+                p[1][c],
+                p[1][c + 3],
+                p[2][c],
+                p[2][c + 3],
+                p[3][c],
+                p[3][c + 3],
+            ];
+            out[c] = sample::trilerp::<S>(&v, f);
         }
         out
     }

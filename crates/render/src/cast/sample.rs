@@ -139,13 +139,12 @@ pub(crate) fn color_post<S: Simd>(s: S, lut: &Lut, v: S::F) -> [S::F; 3] {
     let x = v - s.f_splat(lut.lo as f32);
     let i = s.f_to_i(x);
     let fr = x - s.i_to_f(i);
-    let (r0, r1) = s.gather_f32x2(&lut.red, i);
-    let (g0, g1) = s.gather_f32x2(&lut.green, i);
-    let (b0, b1) = s.gather_f32x2(&lut.blue, i);
+    // Entries i and i + 1, interleaved: r0 g0 b0 r1 g1 b1.
+    let c = s.gather_f32x6(&lut.rgb, s.i_shl::<1>(i) + i);
     [
-        lerp::<S>(r0, r1, fr),
-        lerp::<S>(g0, g1, fr),
-        lerp::<S>(b0, b1, fr),
+        lerp::<S>(c[0], c[3], fr),
+        lerp::<S>(c[1], c[4], fr),
+        lerp::<S>(c[2], c[5], fr),
     ]
 }
 
@@ -185,10 +184,11 @@ pub(crate) fn color_pre<S: Simd>(
         al[i] = s.gather_f32(&lut.alpha, idx[i], m);
     }
     let mut out = [zero; 3];
-    for (ch, t) in [&lut.red, &lut.green, &lut.blue].into_iter().enumerate() {
+    for ch in 0..3 {
         let mut w = [zero; 8];
         for i in 0..8 {
-            w[i] = s.gather_f32(t, idx[i], m) * al[i];
+            let at = s.i_shl::<1>(idx[i]) + idx[i] + s.i_splat(ch as i32);
+            w[i] = s.gather_f32(&lut.rgb, at, m) * al[i];
         }
         out[ch] = trilerp::<S>(&w, f) / a;
     }

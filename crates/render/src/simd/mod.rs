@@ -201,8 +201,6 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn f_store(self, a: Self::F, out: &mut [f32]);
     /// Stores the lanes into the first [`Simd::LANES`] entries of `out`.
     fn i_store(self, a: Self::I, out: &mut [i32]);
-    /// Stores the first `n` lanes (`n ≤ LANES`) into the first `n` entries of `out`; the rest is untouched.
-    fn f_store_n(self, a: Self::F, out: &mut [f32], n: usize);
     /// The lanes of `m` moved to the front, in order (the lanes after them unspecified).
     fn f_compress(self, m: Self::M, a: Self::F) -> Self::F;
     /// The lanes of `m` moved to the front, in order (the lanes after them unspecified).
@@ -218,6 +216,9 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn gather_f32(self, t: &[f32], i: Self::I, m: Self::M) -> Self::F;
     /// `(t[i], t[i + 1])` per lane (every lane reads; `i` is clamped to `0 ..= len − 2`).
     fn gather_f32x2(self, t: &[f32], i: Self::I) -> (Self::F, Self::F);
+    /// `t[i + j]` for `j` in `0..6` per lane: six consecutive floats, such as two neighbouring points' `x, y, z`
+    /// (every lane reads; `i` is clamped to `0 ..= len − 8`, so a table ends two floats past its last six).
+    fn gather_f32x6(self, t: &[f32], i: Self::I) -> [Self::F; 6];
     /// `t[i]` per active lane.
     fn gather_u32(self, t: &[u32], i: Self::I, m: Self::M) -> Self::I;
     /// `t[o + i] | t[o + i + 1] << 16` per active lane: two neighbouring `u16` in one read (`i` may be negative).

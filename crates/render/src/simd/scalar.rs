@@ -196,12 +196,6 @@ impl Simd for Scalar {
         out[0] = a.0;
     }
     #[inline(always)]
-    fn f_store_n(self, a: f32, out: &mut [f32], n: usize) {
-        if n > 0 {
-            out[0] = a;
-        }
-    }
-    #[inline(always)]
     fn f_compress(self, _m: bool, a: f32) -> f32 {
         a
     }
@@ -225,6 +219,11 @@ impl Simd for Scalar {
     fn gather_f32x2(self, t: &[f32], i: W) -> (f32, f32) {
         let at = (i.0 as u32 as usize).min(t.len() - 2);
         (t[at], t[at + 1])
+    }
+    #[inline(always)]
+    fn gather_f32x6(self, t: &[f32], i: W) -> [f32; 6] {
+        let at = (i.0 as u32 as usize).min(t.len() - 8);
+        [t[at], t[at + 1], t[at + 2], t[at + 3], t[at + 4], t[at + 5]]
     }
     #[inline(always)]
     fn gather_f32(self, t: &[f32], i: W, m: bool) -> f32 {

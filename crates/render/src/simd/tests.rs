@@ -88,15 +88,12 @@ fn compare<S: Simd>(s: S) {
         }
         assert_eq!(s.m_bits(m), bits);
         let mut out = [7.0f32; 17];
-        s.f_store_n(a, &mut out, n - 1);
-        assert!(out[..n - 1]
+        s.f_store(a, &mut out);
+        assert!(out[..n]
             .iter()
             .zip(&fa)
             .all(|(o, v)| o.to_bits() == v.to_bits()));
-        assert!(
-            out[n - 1..].iter().all(|&o| o == 7.0),
-            "f_store_n wrote past n"
-        );
+        assert!(out[n..].iter().all(|&o| o == 7.0), "f_store wrote past n");
         assert_eq!(s.m_bits(s.m_first(n / 2)), (1 << (n / 2)) - 1);
         // Compress keeps the set lanes' values in order.
         let c = fl(s.f_compress(m, a));
@@ -120,6 +117,7 @@ fn compare<S: Simd>(s: S) {
         let gu = il(s.gather_u32(&tu, iv, m));
         let (g0, g1) = s.gather_f32x2(&tf, iv);
         let (g0, g1) = (fl(g0), fl(g1));
+        let g6 = s.gather_f32x6(&tf, iv).map(fl);
         let o = 9;
         let gp = il(s.gather_u16x2(&tu16, o, iv, m));
         let (q0, q1) = s.gather_u16x4(&tu16, o, iv, m);
@@ -140,6 +138,15 @@ fn compare<S: Simd>(s: S) {
             assert_eq!(gu[l], sc.gather_u32(&tu, w, mb).0, "gather_u32");
             let (h0, h1) = sc.gather_f32x2(&tf, w);
             assert_eq!((g0[l], g1[l]), (h0, h1), "gather_f32x2 {}", idx[l]);
+            let h6 = sc.gather_f32x6(&tf, w);
+            for (j, h) in h6.iter().enumerate() {
+                assert_eq!(
+                    g6[j][l].to_bits(),
+                    h.to_bits(),
+                    "gather_f32x6 {} +{j}",
+                    idx[l]
+                );
+            }
             assert_eq!(
                 gp[l],
                 sc.gather_u16x2(&tu16, o, w, mb).0,
@@ -180,6 +187,15 @@ fn scalar_gathers_clamp_into_the_slice() {
     assert_eq!(s.gather_f32(&t, scalar::W(99), true), 3.0);
     assert_eq!(s.gather_f32(&t, scalar::W(99), false), 0.0);
     assert_eq!(s.gather_f32x2(&t, scalar::W(7)), (2.0, 3.0));
+    let t8: Vec<f32> = (0..9).map(|i| i as f32).collect();
+    assert_eq!(
+        s.gather_f32x6(&t8, scalar::W(-3)),
+        [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    );
+    assert_eq!(
+        s.gather_f32x6(&t8, scalar::W(0)),
+        [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    );
     let u = [1u16, 2, 3, 4];
     assert_eq!(s.gather_u16x2(&u, 2, scalar::W(-9), true).0, 1 | 2 << 16);
     assert_eq!(s.gather_u16x2(&u, 2, scalar::W(9), true).0, 3 | 4 << 16);

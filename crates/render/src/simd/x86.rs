@@ -271,13 +271,6 @@ impl Simd for Avx512 {
         unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), a.0) }
     }
     #[inline(always)]
-    fn f_store_n(self, a: F16, out: &mut [f32], n: usize) {
-        assert!(n <= 16 && out.len() >= n);
-        // SAFETY: AVX-512F; the mask enables the first `n` lanes only, and `out` has room for `n` floats
-        // (masked-off lanes are not written and cannot fault).
-        unsafe { _mm512_mask_storeu_ps(out.as_mut_ptr(), ((1u32 << n) - 1) as u16, a.0) }
-    }
-    #[inline(always)]
     fn f_compress(self, m: M16, a: F16) -> F16 {
         // SAFETY: AVX-512F, no memory access.
         F16(unsafe { _mm512_maskz_compress_ps(m.0, a.0) })
@@ -329,6 +322,17 @@ impl Simd for Avx512 {
                 F16(_mm512_permutex2var_ps(a, odd, b)),
             )
         }
+    }
+    #[inline(always)]
+    fn gather_f32x6(self, t: &[f32], i: I16) -> [F16; 6] {
+        assert!(t.len() >= 8 && t.len() <= i32::MAX as usize);
+        // Three pair gathers (as many as three separate tables would take), at `i`, `i + 2` and `i + 4`.
+        // SAFETY: AVX-512F, no memory access (the pair gathers check their own bounds).
+        let i = I16(unsafe { _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 8)) });
+        let (a, b) = self.gather_f32x2(t, i);
+        let (c, d) = self.gather_f32x2(t, i + self.i_splat(2));
+        let (e, f) = self.gather_f32x2(t, i + self.i_splat(4));
+        [a, b, c, d, e, f]
     }
     #[inline(always)]
     fn gather_f32(self, t: &[f32], i: I16, m: M16) -> F16 {
@@ -609,13 +613,6 @@ impl Simd for Avx2 {
         unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), a.0) }
     }
     #[inline(always)]
-    fn f_store_n(self, a: F8, out: &mut [f32], n: usize) {
-        assert!(n <= 8 && out.len() >= n);
-        // SAFETY: AVX; the mask enables the first `n` lanes only, and `out` has room for `n` floats
-        // (`maskstore` neither writes nor faults on masked-off lanes).
-        unsafe { _mm256_maskstore_ps(out.as_mut_ptr(), self.m_first(n).0, a.0) }
-    }
-    #[inline(always)]
     fn f_compress(self, m: M8, a: F8) -> F8 {
         // SAFETY: AVX2 and BMI2 (the token), no memory access.
         F8(unsafe { _mm256_permutevar8x32_ps(a.0, compress_indices(self, self.m_bits(m))) })
@@ -682,6 +679,56 @@ impl Simd for Avx2 {
             let fix =
                 |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(v)));
             (F8(fix(lo)), F8(fix(hi)))
+        }
+    }
+    #[inline(always)]
+    fn gather_f32x6(self, t: &[f32], i: I8) -> [F8; 6] {
+        assert!(t.len() >= 8 && t.len() <= i32::MAX as usize);
+        // Eight plain loads of eight floats, one per lane, transposed (on CPUs without fast gathers these cost
+        // about half of the six gathers that would fetch the same floats).
+        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 8`, so each load of eight floats at
+        // `t + i` lies inside `t`; `loadu` needs no alignment.
+        unsafe {
+            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 8));
+            let mut at = [0u32; 8];
+            _mm256_storeu_si256(at.as_mut_ptr().cast(), i);
+            let p = t.as_ptr();
+            let r: [__m256; 8] = [
+                _mm256_loadu_ps(p.add(at[0] as usize)),
+                _mm256_loadu_ps(p.add(at[1] as usize)),
+                _mm256_loadu_ps(p.add(at[2] as usize)),
+                _mm256_loadu_ps(p.add(at[3] as usize)),
+                _mm256_loadu_ps(p.add(at[4] as usize)),
+                _mm256_loadu_ps(p.add(at[5] as usize)),
+                _mm256_loadu_ps(p.add(at[6] as usize)),
+                _mm256_loadu_ps(p.add(at[7] as usize)),
+            ];
+            // An 8×8 transpose, of which the first six rows are kept: pairs of rows interleaved, then pairs of
+            // pairs, then the 128-bit halves (lanes 0–3 from rows 0–3, lanes 4–7 from rows 4–7).
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let s3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let s7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            [
+                F8(_mm256_permute2f128_ps::<0x20>(s0, s4)),
+                F8(_mm256_permute2f128_ps::<0x20>(s1, s5)),
+                F8(_mm256_permute2f128_ps::<0x20>(s2, s6)),
+                F8(_mm256_permute2f128_ps::<0x20>(s3, s7)),
+                F8(_mm256_permute2f128_ps::<0x31>(s0, s4)),
+                F8(_mm256_permute2f128_ps::<0x31>(s1, s5)),
+            ]
         }
     }
     #[inline(always)]
