@@ -21,6 +21,38 @@ pub(crate) struct Avx2(());
 pub(crate) struct Avx512(());
 
 impl Avx2 {
+    /// The eight lanes of `i` as unsigned numbers, two per 64-bit extract (cheaper than a store and eight
+    /// reloads, which wait on the store).
+    ///
+    /// The eight-lane gathers are built from these and plain loads: on the CPUs this backend is for in
+    /// practice (AMD Zen 2 and 3, Intel cores whose microcode slows gathers down), a hardware gather of eight
+    /// costs more than eight loads (measured on Zen 3: 20 against 15 cycles for eight 32-bit values, 20 against
+    /// 10 for eight pairs).
+    #[inline(always)]
+    fn lanes_u32(self, i: __m256i) -> [u32; 8] {
+        // SAFETY: AVX2 (the token), no memory access.
+        let e: [u64; 4] = unsafe {
+            let lo = _mm256_castsi256_si128(i);
+            let hi = _mm256_extracti128_si256::<1>(i);
+            [
+                _mm_cvtsi128_si64(lo) as u64,
+                _mm_extract_epi64::<1>(lo) as u64,
+                _mm_cvtsi128_si64(hi) as u64,
+                _mm_extract_epi64::<1>(hi) as u64,
+            ]
+        };
+        [
+            e[0] as u32,
+            (e[0] >> 32) as u32,
+            e[1] as u32,
+            (e[1] >> 32) as u32,
+            e[2] as u32,
+            (e[2] >> 32) as u32,
+            e[3] as u32,
+            (e[3] >> 32) as u32,
+        ]
+    }
+
     /// The token, when this CPU has AVX2, BMI1, BMI2 and POPCNT.
     pub fn detect() -> Option<Self> {
         (is_x86_feature_detected!("avx2")
@@ -662,23 +694,32 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn gather_f32x2(self, t: &[f32], i: I8) -> (F8, F8) {
         assert!(t.len() >= 2 && t.len() <= i32::MAX as usize);
-        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte element read at
-        // `t + 4·i` covers `t[i]` and `t[i + 1]`, both in bounds.
+        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte load at `t + i` covers
+        // `t[i]` and `t[i + 1]`, both in bounds; `movsd` and `movhpd` need no alignment.
         unsafe {
-            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 2));
-            let p = t.as_ptr().cast::<i64>();
-            let a = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(p, _mm256_castsi256_si128(i)));
-            let b = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(
-                p,
-                _mm256_extracti128_si256::<1>(i),
+            let at = self.lanes_u32(_mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 2)));
+            let p = t.as_ptr();
+            let pair = |l: usize| p.add(at[l] as usize).cast::<f64>();
+            // q[j] holds the pairs of lanes 2j and 2j + 1: a, b, a', b'.
+            let q = [
+                _mm_loadh_pd(_mm_load_sd(pair(0)), pair(1)),
+                _mm_loadh_pd(_mm_load_sd(pair(2)), pair(3)),
+                _mm_loadh_pd(_mm_load_sd(pair(4)), pair(5)),
+                _mm_loadh_pd(_mm_load_sd(pair(6)), pair(7)),
+            ];
+            // Lanes 0–3 in the low halves, 4–7 in the high ones; then the first and second floats of the pairs.
+            let u = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(
+                _mm256_castpd128_pd256(q[0]),
+                q[2],
             ));
-            // Per 128-bit half, the even (first) and odd (second) floats of the pairs, then the 64-bit
-            // quarters put back in lane order (0, 2, 1, 3).
-            let lo = _mm256_shuffle_ps::<0x88>(a, b);
-            let hi = _mm256_shuffle_ps::<0xDD>(a, b);
-            let fix =
-                |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(v)));
-            (F8(fix(lo)), F8(fix(hi)))
+            let v = _mm256_castpd_ps(_mm256_insertf128_pd::<1>(
+                _mm256_castpd128_pd256(q[1]),
+                q[3],
+            ));
+            (
+                F8(_mm256_shuffle_ps::<0x88>(u, v)),
+                F8(_mm256_shuffle_ps::<0xDD>(u, v)),
+            )
         }
     }
     #[inline(always)]
@@ -689,9 +730,7 @@ impl Simd for Avx2 {
         // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 8`, so each load of eight floats at
         // `t + i` lies inside `t`; `loadu` needs no alignment.
         unsafe {
-            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 8));
-            let mut at = [0u32; 8];
-            _mm256_storeu_si256(at.as_mut_ptr().cast(), i);
+            let at = self.lanes_u32(_mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 8)));
             let p = t.as_ptr();
             let r: [__m256; 8] = [
                 _mm256_loadu_ps(p.add(at[0] as usize)),
@@ -743,16 +782,14 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn gather_f32(self, t: &[f32], i: I8, m: M8) -> F8 {
         assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
-        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 1` < 2^31, so every active lane reads
-        // inside `t`; masked-off lanes read nothing.
+        // SAFETY: AVX2. Indices are clamped (as unsigned) to `len − 1` < 2^31, so every lane's read is inside
+        // `t` (masked-off lanes read too, and are cleared).
         F8(unsafe {
-            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1));
-            _mm256_mask_i32gather_ps::<4>(
-                _mm256_setzero_ps(),
-                t.as_ptr(),
-                i,
-                _mm256_castsi256_ps(m.0),
-            )
+            let at = self.lanes_u32(_mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1)));
+            let g = |l: usize| *t.get_unchecked(at[l] as usize);
+            let v = _mm256_setr_ps(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7));
+            // Masked-off lanes read (in bounds) and are cleared.
+            _mm256_and_ps(v, _mm256_castsi256_ps(m.0))
         })
     }
     #[inline(always)]
@@ -760,20 +797,29 @@ impl Simd for Avx2 {
         assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
         // SAFETY: as `gather_f32`.
         I8(unsafe {
-            let i = _mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1));
-            _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), t.as_ptr().cast(), i, m.0)
+            let at = self.lanes_u32(_mm256_min_epu32(i.0, _mm256_set1_epi32(t.len() as i32 - 1)));
+            let g = |l: usize| *t.get_unchecked(at[l] as usize) as i32;
+            let v = _mm256_setr_epi32(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7));
+            _mm256_and_si256(v, m.0)
         })
     }
     #[inline(always)]
     fn gather_u16x2(self, t: &[u16], o: usize, i: I8, m: M8) -> I8 {
         let (lo, hi) = span_bounds(t.len(), o, 2);
-        // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 2`, indices clamped to [lo, hi], so every active
-        // lane reads two `u16` inside `t`.
+        // SAFETY: AVX2. As the AVX-512 version: `o ≤ len − 2`, indices clamped to [lo, hi], so every lane
+        // reads two `u16` inside `t` (unaligned; masked-off lanes are cleared after).
         I8(unsafe {
             let i = _mm256_max_epi32(i.0, _mm256_set1_epi32(lo));
             let i = _mm256_min_epi32(i, _mm256_set1_epi32(hi));
+            let at = self.lanes_u32(i);
             let base = t.as_ptr().add(o);
-            _mm256_mask_i32gather_epi32::<2>(_mm256_setzero_si256(), base.cast(), i, m.0)
+            let g = |l: usize| {
+                base.offset(at[l] as i32 as isize)
+                    .cast::<i32>()
+                    .read_unaligned()
+            };
+            let v = _mm256_setr_epi32(g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7));
+            _mm256_and_si256(v, m.0)
         })
     }
     #[inline(always)]
