@@ -110,22 +110,13 @@ impl GradCache {
         e: &Samples,
     ) -> Option<u64> {
         // The cells the samples lie in: one bit each; and which y and z they have at all.
-        // A ray's consecutive samples mostly share a word: its bits are gathered in a register until the word
-        // changes (an update of memory per sample would wait on the previous one's store).
         let (mut ys, mut zs) = (0u64, 0u64);
-        let (mut word, mut bits) = (0usize, 0u32);
         for &c in &e.key[..e.len] {
             let (x, y, z) = (c & 31, (c >> 5) & 31, (c >> 10) & 31);
-            let w = (y + 32 * z) as usize;
-            if w != word {
-                self.cells[word] |= bits;
-                (word, bits) = (w, 0);
-            }
-            bits |= 1 << x;
+            self.cells[(y + 32 * z) as usize] |= 1 << x;
             ys |= 1 << y;
             zs |= 1 << z;
         }
-        self.cells[word] |= bits;
         // Grid rows a cell touches: its own y and z and the next ones.
         let (ys, zs) = (ys | ys << 1, zs | zs << 1);
         let lanes = S::LANES;

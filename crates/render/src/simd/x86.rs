@@ -448,16 +448,31 @@ fn span_bounds(len: usize, o: usize, n: usize) -> (i32, i32) {
     (lo, hi)
 }
 
+/// Per eight-lane mask, the byte indices of its set lanes in order (then zeros): 2 KiB, a load per compress
+/// (`pdep`/`pext` would do it in registers, but take hundreds of cycles on AMD CPUs before Zen 3).
+static COMPRESS: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut bits = 0;
+    while bits < 256 {
+        let (mut lane, mut n) = (0, 0);
+        while lane < 8 {
+            if bits >> lane & 1 == 1 {
+                t[bits] |= (lane as u64) << (8 * n);
+                n += 1;
+            }
+            lane += 1;
+        }
+        bits += 1;
+    }
+    t
+};
+
 /// The permutation that moves the lanes set in `bits` (eight lanes) to the front, in order.
 #[inline(always)]
 fn compress_indices(_: Avx2, bits: u32) -> __m256i {
-    // Each set bit becomes a byte of ones; `pext` then packs the byte indices of the set lanes.
-    // SAFETY: BMI2 and AVX2 (callers hold the AVX2 token, made only when both are there), no memory access.
-    unsafe {
-        let spread = _pdep_u64(bits as u64, 0x0101_0101_0101_0101) * 0xff;
-        let packed = _pext_u64(0x0706_0504_0302_0100, spread);
-        _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(packed as i64))
-    }
+    let packed = COMPRESS[(bits & 0xff) as usize];
+    // SAFETY: AVX2 (callers hold the AVX2 token), no memory access.
+    unsafe { _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(packed as i64)) }
 }
 
 // ---- AVX2 -------------------------------------------------------------------------------------------------
