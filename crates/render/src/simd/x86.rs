@@ -24,10 +24,10 @@ impl Avx2 {
     /// The eight lanes of `i` as unsigned numbers, two per 64-bit extract (cheaper than a store and eight
     /// reloads, which wait on the store).
     ///
-    /// The eight-lane gathers are built from these and plain loads: on the CPUs this backend is for in
-    /// practice (AMD Zen 2 and 3, Intel cores whose microcode slows gathers down), a hardware gather of eight
-    /// costs more than eight loads (measured on Zen 3: 20 against 15 cycles for eight 32-bit values, 20 against
-    /// 10 for eight pairs).
+    /// The eight-lane gathers are built from these and plain loads: on AMD Zen 3 a hardware gather of eight
+    /// costs more than eight loads (measured: 20 against 15 cycles for eight 32-bit values, 20 against 10 for
+    /// eight pairs). Zen 2, and Intel cores with the microcode mitigation of gather data sampling, are reported
+    /// to gather more slowly still (not measured here).
     #[inline(always)]
     fn lanes_u32(self, i: __m256i) -> [u32; 8] {
         // SAFETY: AVX2 (the token), no memory access.
