@@ -218,8 +218,8 @@ pub(crate) const NODE_SPREAD: [usize; 32] = {
 };
 
 /// [`NODE_SPREAD`] by `l >> 2`, as a register table.
-const SPREAD8: [i32; 16] = {
-    let mut t = [0i32; 16];
+const SPREAD8: [i32; 8] = {
+    let mut t = [0i32; 8];
     let mut b = 0;
     while b < 8 {
         t[b] = NODE_SPREAD[b << 2] as i32;
@@ -233,12 +233,13 @@ pub(crate) fn node_words(nodes: &BrickNodes) -> [i32; 16] {
     std::array::from_fn(|w| (nodes.l2[w >> 1] >> (32 * (w & 1))) as u32 as i32)
 }
 
-/// The level-2 node of each lane's cell (brick-local `l`).
+/// The level-2 node of each lane's cell (brick-local `l`; lanes outside the brick get some node).
 #[inline(always)]
 fn node_of<S: Simd>(s: S, l: &[S::I; 3]) -> S::I {
-    let sx = s.table16(&SPREAD8, s.i_shr::<2>(l[0]));
-    let sy = s.table16(&SPREAD8, s.i_shr::<2>(l[1]));
-    let sz = s.table16(&SPREAD8, s.i_shr::<2>(l[2]));
+    // `l >> 2` is below 8 inside the brick: one eight-entry permute per axis.
+    let sx = s.table8(&SPREAD8, s.i_shr::<2>(l[0]));
+    let sy = s.table8(&SPREAD8, s.i_shr::<2>(l[1]));
+    let sz = s.table8(&SPREAD8, s.i_shr::<2>(l[2]));
     sx | s.i_shl::<1>(sy) | s.i_shl::<2>(sz)
 }
 
@@ -447,6 +448,8 @@ fn refill<const SKIP: u8>(
         let p = k.position(r, at);
         st.id[l] = id;
         st.at[l] = at as i32;
+        // (The march compares sample indices as signed numbers.)
+        debug_assert!(r.k_end <= i32::MAX as u32);
         st.kend[l] = r.k_end as i32;
         if let Some(p) = k.proj {
             st.bound[l] = p.lane_bound(&ray.proj);
@@ -483,7 +486,8 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
 ) -> Marched {
     let base = bp.base;
     let base_v = [s.i_splat(base[0]), s.i_splat(base[1]), s.i_splat(base[2])];
-    let brick = s.i_splat(BRICK as i32);
+    // The bits of a brick-local coordinate above those of `0 .. BRICK`.
+    let outside = s.i_splat(!(BRICK as i32 - 1));
     let one = s.i_splat(1);
     let unit = s.f_splat(FRACTION_UNIT);
     if let Some(p) = k.proj {
@@ -552,8 +556,10 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         }
         steps += 1;
         let l = [hi[0] - base_v[0], hi[1] - base_v[1], hi[2] - base_v[2]];
-        let inb = s.i_lt_u(l[0], brick) & s.i_lt_u(l[1], brick) & s.i_lt_u(l[2], brick);
-        let stay = live & inb & s.i_lt_u(at, kend);
+        // Inside the brick iff every coordinate is in `0 .. 32`: no bit above the low five is set in any (a
+        // negative one has its sign bit set). Sample indices are below 2^31 (`refill`): a signed comparison.
+        let inb = s.i_eq((l[0] | l[1] | l[2]) & outside, zero);
+        let stay = live & inb & s.i_lt(at, kend);
         // Rays leaving the brick or ending: their lanes stop (`at` frozen) and wait, so that the lanes are
         // handed back and refilled several at a time. (No branch on whether one left: a lane leaves every few
         // steps, at random, so such a branch would be mispredicted often.)

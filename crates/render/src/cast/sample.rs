@@ -68,7 +68,8 @@ pub(crate) fn corners<S: Simd>(
 ) -> [S::I; 8] {
     let rel = l[0] + s.i_shl::<5>(l[1]) + s.i_shl::<10>(l[2]);
     let edge = s.i_splat(31);
-    let inner = s.i_lt_u(l[0], edge) & s.i_lt_u(l[1], edge) & s.i_lt_u(l[2], edge);
+    // (Signed comparisons: active lanes' coordinates are not negative.)
+    let inner = s.i_lt(l[0], edge) & s.i_lt(l[1], edge) & s.i_lt(l[2], edge);
     let o = w.origin;
     if s.m_bits(m & !inner) == 0 {
         // Every cell inside the brick: the corners lie at constant strides, x neighbours paired in one read.

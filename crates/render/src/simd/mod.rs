@@ -185,6 +185,9 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn i_eq(self, a: Self::I, b: Self::I) -> Self::M;
     /// `a < b` per lane, as unsigned numbers.
     fn i_lt_u(self, a: Self::I, b: Self::I) -> Self::M;
+    /// `a < b` per lane, as signed numbers (one instruction on every backend; [`Simd::i_lt_u`] takes three on
+    /// AVX2).
+    fn i_lt(self, a: Self::I, b: Self::I) -> Self::M;
     /// `m ? a : b` per lane.
     fn i_select(self, m: Self::M, a: Self::I, b: Self::I) -> Self::I;
     /// `m ? a + b : a` per lane.
@@ -207,6 +210,9 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn i_compress(self, m: Self::M, a: Self::I) -> Self::I;
     /// `t[at ..][..LANES]`, zero-extended: consecutive `u16` values.
     fn load_u16(self, t: &[u16], at: usize) -> Self::I;
+    /// `t[i & 7]` per lane: a lookup in a table held in one register (one permute; [`Simd::table16`] takes
+    /// three or four on AVX2).
+    fn table8(self, t: &[i32; 8], i: Self::I) -> Self::I;
     /// `t[i & 15]` per lane: a lookup in a table held in registers.
     fn table16(self, t: &[i32; 16], i: Self::I) -> Self::I;
     /// `t[i & 31]` per lane: a lookup in a 32-entry table (two registers, one permute on AVX-512).

@@ -158,6 +158,10 @@ impl Simd for Scalar {
         (a.0 as u32) < (b.0 as u32)
     }
     #[inline(always)]
+    fn i_lt(self, a: W, b: W) -> bool {
+        a.0 < b.0
+    }
+    #[inline(always)]
     fn i_select(self, m: bool, a: W, b: W) -> W {
         if m {
             a
@@ -206,6 +210,10 @@ impl Simd for Scalar {
     #[inline(always)]
     fn load_u16(self, t: &[u16], at: usize) -> W {
         W(t[at] as i32)
+    }
+    #[inline(always)]
+    fn table8(self, t: &[i32; 8], i: W) -> W {
+        W(t[(i.0 & 7) as usize])
     }
     #[inline(always)]
     fn table16(self, t: &[i32; 16], i: W) -> W {

@@ -79,6 +79,7 @@ fn compare<S: Simd>(s: S) {
                 sc.i_lt_u(u, v),
                 "lt_u"
             );
+            assert_eq!(s.m_bits(s.i_lt(x, y)) >> l & 1 == 1, ia[l] < ib[l], "lt");
             assert_eq!(il(s.i_select(m, x, y))[l], sc.i_select(mb, u, v).0);
             assert_eq!(
                 il(s.i_add_if(m, x, y))[l],
@@ -123,6 +124,8 @@ fn compare<S: Simd>(s: S) {
         let (q0, q1) = s.gather_u16x4(&tu16, o, iv, m);
         let (q0, q1) = (il(q0), il(q1));
         let tb = il(s.table16(&t16, iv));
+        let t8: [i32; 8] = std::array::from_fn(|i| ia[i] ^ 0x3c);
+        let tb8 = il(s.table8(&t8, iv));
         let t32: [u32; 32] = std::array::from_fn(|i| (i as u32).wrapping_mul(0x9e37_79b9));
         let tb32 = il(s.table32(&t32, iv));
         let lu = il(s.load_u16(&tu16, 3));
@@ -156,6 +159,8 @@ fn compare<S: Simd>(s: S) {
             let (r0, r1) = sc.gather_u16x4(&tu16, o, w, mb);
             assert_eq!((q0[l], q1[l]), (r0.0, r1.0), "gather_u16x4 {}", idx[l]);
             assert_eq!(tb[l], sc.table16(&t16, w).0, "table16");
+            assert_eq!(tb8[l], sc.table8(&t8, w).0, "table8 {}", idx[l]);
+            assert_eq!(tb8[l], t8[(idx[l] & 7) as usize], "table8 {}", idx[l]);
             assert_eq!(tb32[l], sc.table32(&t32, w).0, "table32 {}", idx[l]);
             assert_eq!(lu[l], tu16[3 + l] as i32, "load_u16");
         }

@@ -266,6 +266,11 @@ impl Simd for Avx512 {
         M16(unsafe { _mm512_cmplt_epu32_mask(a.0, b.0) })
     }
     #[inline(always)]
+    fn i_lt(self, a: I16, b: I16) -> M16 {
+        // SAFETY: AVX-512F, no memory access.
+        M16(unsafe { _mm512_cmplt_epi32_mask(a.0, b.0) })
+    }
+    #[inline(always)]
     fn i_select(self, m: M16, a: I16, b: I16) -> I16 {
         // SAFETY: AVX-512F, no memory access.
         I16(unsafe { _mm512_mask_blend_epi32(m.0, b.0, a.0) })
@@ -317,6 +322,16 @@ impl Simd for Avx512 {
         assert!(at.checked_add(16).is_some_and(|e| e <= t.len()));
         // SAFETY: AVX-512F; `t[at..at + 16]` is in bounds (checked above), `loadu` needs no alignment.
         I16(unsafe { _mm512_cvtepu16_epi32(_mm256_loadu_si256(t.as_ptr().add(at).cast())) })
+    }
+    #[inline(always)]
+    fn table8(self, t: &[i32; 8], i: I16) -> I16 {
+        // The eight entries in both halves of the register, so that the permute's four index bits give
+        // `t[i & 7]`.
+        // SAFETY: AVX-512F; `t` is 8 readable integers (one unaligned 32-byte load).
+        I16(unsafe {
+            let t8 = _mm256_loadu_si256(t.as_ptr().cast());
+            _mm512_permutexvar_epi32(i.0, _mm512_broadcast_i64x4(t8))
+        })
     }
     #[inline(always)]
     fn table16(self, t: &[i32; 16], i: I16) -> I16 {
@@ -620,6 +635,11 @@ impl Simd for Avx2 {
         })
     }
     #[inline(always)]
+    fn i_lt(self, a: I8, b: I8) -> M8 {
+        // SAFETY: AVX2, no memory access.
+        M8(unsafe { _mm256_cmpgt_epi32(b.0, a.0) })
+    }
+    #[inline(always)]
     fn i_select(self, m: M8, a: I8, b: I8) -> I8 {
         // SAFETY: AVX2, no memory access; lanes of a mask are all ones or all zeros.
         I8(unsafe { _mm256_blendv_epi8(b.0, a.0, m.0) })
@@ -674,6 +694,11 @@ impl Simd for Avx2 {
         assert!(at.checked_add(8).is_some_and(|e| e <= t.len()));
         // SAFETY: AVX2; `t[at..at + 8]` is in bounds (checked above), `loadu` needs no alignment.
         I8(unsafe { _mm256_cvtepu16_epi32(_mm_loadu_si128(t.as_ptr().add(at).cast())) })
+    }
+    #[inline(always)]
+    fn table8(self, t: &[i32; 8], i: I8) -> I8 {
+        // SAFETY: AVX2; `t` is 8 readable integers; the permute uses the low three bits of each index.
+        I8(unsafe { _mm256_permutevar8x32_epi32(_mm256_loadu_si256(t.as_ptr().cast()), i.0) })
     }
     #[inline(always)]
     fn table16(self, t: &[i32; 16], i: I8) -> I8 {
