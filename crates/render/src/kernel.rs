@@ -548,12 +548,7 @@ impl Kernel<'_> {
     /// `t ≤ 1 − ert` (its opacity `1 − t` reached `ert`).
     #[inline(always)]
     pub fn composite(&self, acc: &mut [f32; 3], t: &mut f32, rgb: [f32; 3], a: f32) -> bool {
-        let w = *t * a;
-        acc[0] += w * rgb[0];
-        acc[1] += w * rgb[1];
-        acc[2] += w * rgb[2];
-        *t *= 1.0 - a;
-        *t <= self.t_stop()
+        composite_until(self.t_stop(), acc, t, rgb, a)
     }
 
     /// The transmittance at which rays stop (early ray termination): `1 − ert`.
@@ -561,6 +556,23 @@ impl Kernel<'_> {
     pub fn t_stop(&self) -> f32 {
         1.0 - self.ert
     }
+}
+
+/// [`Kernel::composite`] with its stopping transmittance `t_stop` given (computed once for a loop of samples).
+#[inline(always)]
+pub(crate) fn composite_until(
+    t_stop: f32,
+    acc: &mut [f32; 3],
+    t: &mut f32,
+    rgb: [f32; 3],
+    a: f32,
+) -> bool {
+    let w = *t * a;
+    acc[0] += w * rgb[0];
+    acc[1] += w * rgb[1];
+    acc[2] += w * rgb[2];
+    *t *= 1.0 - a;
+    *t <= t_stop
 }
 
 /// The cell holding fixed-point position `p`.

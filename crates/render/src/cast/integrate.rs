@@ -9,7 +9,7 @@
 //! overlaps them.
 
 use super::march::{key_ray, Ray, Samples};
-use crate::kernel::Kernel;
+use crate::kernel::{composite_until, Kernel};
 use crate::Counters;
 
 /// Composites the `buf.len` shaded samples of `buf` into `rays`; rays that become opaque are marked so, and
@@ -61,14 +61,20 @@ pub(crate) fn integrate(
         c.samples_visible += visible;
         return any;
     }
-    for e in 0..buf.len {
-        let r = &mut rays[key_ray(buf.key[e])];
+    // The columns and the stopping transmittance taken out of the loop (stores into the rays would otherwise
+    // make the compiler load them again per sample).
+    let t_stop = k.t_stop();
+    let len = buf.len.min(super::march::CHUNK);
+    let (keys, alpha) = (&buf.key[..len], &buf.alpha[..len]);
+    let (red, green, blue) = (&buf.r[..len], &buf.g[..len], &buf.b[..len]);
+    for e in 0..len {
+        let r = &mut rays[key_ray(keys[e])];
         if r.opaque {
             continue;
         }
         visible += 1;
-        let rgb = [buf.r[e], buf.g[e], buf.b[e]];
-        let opaque = k.composite(&mut r.acc, &mut r.t, rgb, buf.alpha[e]);
+        let rgb = [red[e], green[e], blue[e]];
+        let opaque = composite_until(t_stop, &mut r.acc, &mut r.t, rgb, alpha[e]);
         r.opaque = opaque;
         any |= opaque;
     }

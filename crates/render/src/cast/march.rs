@@ -102,24 +102,31 @@ impl Samples {
 }
 
 /// A ray in flight.
+///
+/// In declaration order and 16-byte aligned, so that what compositing reads and writes per sample, `acc` and
+/// `t`, are 16 bytes that never straddle two cache lines (such an access costs more, and a later load of it
+/// may not be forwarded from the store). The alignment adds no padding: the fields take 144 bytes.
 #[derive(Clone, Copy)]
+#[repr(C, align(16))]
 pub(crate) struct Ray {
-    pub setup: RaySetup,
-    /// Next sample.
-    pub k: u32,
     /// Accumulated premultiplied colour.
     pub acc: [f32; 3],
     /// Transmittance (1 − opacity).
     pub t: f32,
-    /// The intensity projection so far (projection frames).
-    pub proj: crate::project::ProjState,
-    pub px: u32,
-    pub py: u32,
-    /// No samples left to march.
-    pub ended: bool,
     /// Opaque enough to stop (early ray termination).
     pub opaque: bool,
+    /// No samples left to march.
+    pub ended: bool,
+    /// Next sample.
+    pub k: u32,
+    pub px: u32,
+    pub py: u32,
+    /// The intensity projection so far (projection frames).
+    pub proj: crate::project::ProjState,
+    pub setup: RaySetup,
 }
+
+const _: () = assert!(std::mem::size_of::<Ray>() == 144, "Ray's alignment pads it");
 
 impl Ray {
     /// True when nothing more is to be done for the ray.
