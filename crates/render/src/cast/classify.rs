@@ -108,11 +108,13 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
             s.f_load(&c_fz[i..]),
         ];
         // The corners' cache lines of a batch further on (keys past the chunk's end are stale: a useless
-        // hint, never a wrong value).
+        // hint, never a wrong value): the cell's row in its slice and in the next. The rows y + 1, the next
+        // 64-byte lines, are left to the hardware, which brings the other line of a 128-byte pair with one
+        // (prefetching all four cost more in classify than it saved, 2026-12-22, Zen 3).
         {
             let ahead = key_cell(s, s.i_load(&c_key[(i + PREFETCH_AHEAD).min(len)..]));
             let rel = ahead[0] + s.i_shl::<5>(ahead[1]) + s.i_shl::<10>(ahead[2]);
-            for d in [0, 32, 1024, 1056] {
+            for d in [0, 1024] {
                 s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(d));
             }
         }
