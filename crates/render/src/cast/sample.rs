@@ -9,7 +9,7 @@
 use crate::gradient::GradientFilter;
 use crate::simd::Simd;
 use crate::tf::Lut;
-use brickcast_volume::BrickWindow;
+use brickcast_volume::{BrickWindow, WINDOW_EDGE};
 
 /// `2^-24`: the weight of one fraction bit kept from a fixed-point position (see [`crate::kernel::weights_of`]).
 pub(crate) const FRACTION_UNIT: f32 = 1.0 / (1u32 << 24) as f32;
@@ -369,19 +369,33 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
             v[dz][dy] = [s.i_to_f(a), s.i_to_f(b), s.i_to_f(c), s.i_to_f(d)];
         }
     }
-    // Lanes whose voxel `dx` lies elsewhere (the brick's x faces, the volume's end: about one lane in ten)
+    // Lanes whose voxel `dx` lies elsewhere (the brick's x faces, the volume's ends: about one lane in ten)
     // read it on their own, scalar reads set into the lane: a gather for them would cost as much as for all
     // sixteen lanes.
     let mut fix = [0u32; 4];
     for dx in [0, 2, 3] {
         fix[dx] = s.m_bits(!s.i_eq(off[0][dx], x0 + s.i_splat(dx as i32)) & m);
     }
-    let mut fixing = fix[0] | fix[2] | fix[3];
+    // The row reads start at least at local x −1 (table index 1, less one) in the rows of local y and z −1,
+    // and reach at most local 33 on every axis plus three (the tables grow with the local coordinate). Only
+    // a brick whose reads could leave the storage (the first and the last) has them clamped, which shifts
+    // them: there every voxel of every lane is read on its own.
+    let first = o as i64 + w.ox[1] as i64 - 1 + w.oy[0] as i64 + w.oz[0] as i64;
+    let reach = o as i64
+        + [w.ox, w.oy, w.oz]
+            .map(|t| t[WINDOW_EDGE - 1] as i64)
+            .iter()
+            .sum::<i64>()
+        + 3;
+    if first < 0 || reach >= data.len() as i64 {
+        fix = [s.m_bits(m); 4];
+    }
+    let mut fixing = fix[0] | fix[1] | fix[2] | fix[3];
     if fixing != 0 {
         // (No closure: it would compile without the backend's instruction set.)
         let ox = [
             s.i_lanes(off[0][0]),
-            [0; crate::simd::MAX_LANES],
+            s.i_lanes(off[0][1]),
             s.i_lanes(off[0][2]),
             s.i_lanes(off[0][3]),
         ];
@@ -401,7 +415,7 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
             let j = fixing.trailing_zeros() as usize;
             fixing &= fixing - 1;
             let lane = s.m_from_bits(1 << j);
-            for dx in [0, 2, 3] {
+            for dx in 0..4 {
                 if fix[dx] & (1 << j) == 0 {
                     continue;
                 }
@@ -640,4 +654,99 @@ pub(crate) fn shade<S: Simd>(
         ],
         factor,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradient::gradient_at;
+    use crate::simd::{Isa, Scalar};
+    use brickcast_volume::BrickAccess;
+
+    /// Every cell of every brick whose local coordinates lie near a face (0, 1, 30 or 31 per axis) and inside
+    /// the volume, packed `S::LANES` to a vector: [`cell_corner_gradients`] equals [`gradient_at`] at the
+    /// eight corners, bit for bit.
+    fn corner_gradients_equal_gradient_at<S: Simd>(s: S) {
+        // Sizes a multiple of 32 put cells next to the storage's last voxel; odd ones leave partial bricks.
+        for dims in [[64usize, 32, 64], [45, 37, 66], [33, 2, 32]] {
+            let v = brickcast_testing::volume_from_fn(dims, |x, y, z| {
+                (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
+            });
+            let bricks = BrickAccess::new(v.bricks());
+            let data = bricks.storage();
+            let near = [0i32, 1, 30, 31];
+            for b in 0..v.bricks().brick_count() {
+                let w = bricks.window(b).expect("a small volume's window");
+                let tables = window_tables(&w);
+                let base = v.bricks().brick_coords(b).map(|c| (c * 32) as i32);
+                let mut cells = Vec::new();
+                for &z in &near {
+                    for &y in &near {
+                        for &x in &near {
+                            let l = [x, y, z];
+                            if (0..3).all(|a| base[a] + l[a] < dims[a] as i32) {
+                                cells.push(l);
+                            }
+                        }
+                    }
+                }
+                for filter in [
+                    GradientFilter::Central,
+                    GradientFilter::Sobel,
+                    GradientFilter::Neumann,
+                ] {
+                    for chunk in cells.chunks(S::LANES) {
+                        let lane = |a: usize| {
+                            let mut t = [0i32; crate::simd::MAX_LANES];
+                            for (j, c) in chunk.iter().enumerate() {
+                                t[j] = c[a];
+                            }
+                            s.i_load(&t)
+                        };
+                        let l = [lane(0), lane(1), lane(2)];
+                        let m = s.m_first(chunk.len());
+                        let g = cell_corner_gradients(s, data, &w, &tables, filter, &l, m);
+                        for q in 0..8 {
+                            let got = [0, 1, 2].map(|a| s.f_lanes(g[a][q]));
+                            for (j, c) in chunk.iter().enumerate() {
+                                let p = [q & 1, q >> 1 & 1, q >> 2 & 1].map(|d| d as i32);
+                                let want = gradient_at(
+                                    &bricks,
+                                    filter,
+                                    base[0] + c[0] + p[0],
+                                    base[1] + c[1] + p[1],
+                                    base[2] + c[2] + p[2],
+                                );
+                                assert_eq!(
+                                    [got[0][j], got[1][j], got[2][j]].map(f32::to_bits),
+                                    want.map(f32::to_bits),
+                                    "{dims:?} brick {b} cell {c:?} corner {q} {filter:?}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Regression (#11): cells whose row reads reach the storage's last voxels (the gathers' clamps shifted
+    /// them) and cells at the bricks' x faces, on every backend the CPU has.
+    #[test]
+    fn issue_11_corner_gradients_at_faces_and_storage_end() {
+        corner_gradients_equal_gradient_at(Scalar);
+        #[cfg(target_arch = "x86_64")]
+        for isa in [Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
+                continue;
+            }
+            match isa {
+                Isa::Avx2 => {
+                    corner_gradients_equal_gradient_at(crate::simd::Avx2::detect().unwrap())
+                }
+                _ => corner_gradients_equal_gradient_at(crate::simd::Avx512::detect().unwrap()),
+            }
+        }
+    }
 }
