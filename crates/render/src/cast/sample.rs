@@ -255,7 +255,10 @@ pub(crate) fn gradients<S: Simd>(
     let interior =
         s.i_lt_u(g[0] - one, thirty) & s.i_lt_u(g[1] - one, thirty) & s.i_lt_u(g[2] - one, thirty);
     let zero = s.f_splat(0.0);
-    if s.m_bits(m & !interior) == 0 {
+    // The pair reads below end one voxel past the stencil's last (the brick's last voxel at most, so the next
+    // brick's first): not in the storage's last brick, where the gathers' clamp would shift that pair.
+    let pairs_fit = o + brickcast_volume::BRICK_VOXELS < data.len();
+    if pairs_fit && s.m_bits(m & !interior) == 0 {
         // Every stencil inside the brick: neighbours at constant strides.
         let rel = g[0] + s.i_shl::<5>(g[1]) + s.i_shl::<10>(g[2]);
         if filter == GradientFilter::Central {
@@ -730,7 +733,95 @@ mod tests {
         }
     }
 
-    /// Regression (#11): cells whose row reads reach the storage's last voxels (the gathers' clamps shifted
+    /// Every grid point of every brick with local coordinates near a face (0, 1, 2, 29, 30, 31 or 32 per axis)
+    /// and inside the volume, packed `S::LANES` to a vector: [`gradients`] equals [`gradient_at`].
+    fn grid_gradients_equal_gradient_at<S: Simd>(s: S) {
+        for dims in [[64usize, 32, 64], [45, 37, 66], [33, 2, 32]] {
+            let v = brickcast_testing::volume_from_fn(dims, |x, y, z| {
+                (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
+            });
+            let bricks = BrickAccess::new(v.bricks());
+            let data = bricks.storage();
+            let near = [0i32, 1, 2, 29, 30, 31, 32];
+            for b in 0..v.bricks().brick_count() {
+                let w = bricks.window(b).expect("a small volume's window");
+                let tables = window_tables(&w);
+                let base = v.bricks().brick_coords(b).map(|c| (c * 32) as i32);
+                let mut points = Vec::new();
+                for &z in &near {
+                    for &y in &near {
+                        for &x in &near {
+                            let g = [x, y, z];
+                            if (0..3).all(|a| base[a] + g[a] < dims[a] as i32) {
+                                points.push(g);
+                            }
+                        }
+                    }
+                }
+                // Interior points alone too (the path of constant strides), and mixed with face points.
+                let interior: Vec<[i32; 3]> = points
+                    .iter()
+                    .copied()
+                    .filter(|g| g.iter().all(|&c| (1..=30).contains(&c)))
+                    .collect();
+                for filter in [
+                    GradientFilter::Central,
+                    GradientFilter::Sobel,
+                    GradientFilter::Neumann,
+                ] {
+                    for set in [&points, &interior] {
+                        for chunk in set.chunks(S::LANES) {
+                            let lane = |a: usize| {
+                                let mut t = [0i32; crate::simd::MAX_LANES];
+                                for (j, c) in chunk.iter().enumerate() {
+                                    t[j] = c[a];
+                                }
+                                s.i_load(&t)
+                            };
+                            let g = [lane(0), lane(1), lane(2)];
+                            let m = s.m_first(chunk.len());
+                            let r = gradients(s, data, &w, &tables, filter, &g, m);
+                            let got = [0, 1, 2].map(|a| s.f_lanes(r[a]));
+                            for (j, c) in chunk.iter().enumerate() {
+                                let want = gradient_at(
+                                    &bricks,
+                                    filter,
+                                    base[0] + c[0],
+                                    base[1] + c[1],
+                                    base[2] + c[2],
+                                );
+                                assert_eq!(
+                                    [got[0][j], got[1][j], got[2][j]].map(f32::to_bits),
+                                    want.map(f32::to_bits),
+                                    "{dims:?} brick {b} point {c:?} {filter:?}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Regression (#11): grid points whose pair reads reach past the storage's last voxel (the gathers'
+    /// clamp shifted them) and points on the bricks' faces, on every backend the CPU has.
+    #[test]
+    fn issue_11_grid_gradients_at_faces_and_storage_end() {
+        grid_gradients_equal_gradient_at(Scalar);
+        #[cfg(target_arch = "x86_64")]
+        for isa in [Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
+                continue;
+            }
+            match isa {
+                Isa::Avx2 => grid_gradients_equal_gradient_at(crate::simd::Avx2::detect().unwrap()),
+                _ => grid_gradients_equal_gradient_at(crate::simd::Avx512::detect().unwrap()),
+            }
+        }
+    }
+
+    /// Regression (#11): cells whose row reads reach the storage's first or last voxels (the gathers' clamps shifted
     /// them) and cells at the bricks' x faces, on every backend the CPU has.
     #[test]
     fn issue_11_corner_gradients_at_faces_and_storage_end() {
