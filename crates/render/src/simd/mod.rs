@@ -124,7 +124,9 @@ impl std::str::FromStr for Isa {
 ///   `a > b ? a : b` (the SSE semantics); callers never pass NaN.
 /// - Integer arithmetic wraps (two's complement), as the hardware does.
 /// - Gathers read only inside the slice they are given (indices are clamped first); masked-off lanes read
-///   nothing and yield zero.
+///   nothing and yield zero. A read of several elements (`gather_u16x2`, `gather_u16x4`) that would pass
+///   either end of the slice is clamped whole, so it returns other elements: callers keep such reads inside
+///   the slice (see `cast::sample::cell_corner_gradients` and `gather_u16`).
 pub(crate) trait Simd: Copy + Send + Sync + 'static {
     /// Lanes per vector.
     const LANES: usize;
