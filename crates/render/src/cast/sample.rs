@@ -666,178 +666,164 @@ mod tests {
     use crate::simd::{Isa, Scalar};
     use brickcast_volume::BrickAccess;
 
-    /// Every cell of every brick whose local coordinates lie near a face (0, 1, 30 or 31 per axis) and inside
-    /// the volume, packed `S::LANES` to a vector: [`cell_corner_gradients`] equals [`gradient_at`] at the
-    /// eight corners, bit for bit.
-    fn corner_gradients_equal_gradient_at<S: Simd>(s: S) {
-        // Sizes a multiple of 32 put cells next to the storage's last voxel; odd ones leave partial bricks.
+    /// Runs the generic check `$check` with the scalar backend and every vector backend the CPU has (the
+    /// others reported as skipped).
+    macro_rules! on_every_backend {
+        ($check:ident) => {
+            $check(Scalar);
+            crate::simd::tests::with_backends(|ok| {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if ok(Isa::Avx2) {
+                        $check(crate::simd::Avx2::detect().unwrap());
+                    }
+                    if ok(Isa::Avx512) {
+                        $check(crate::simd::Avx512::detect().unwrap());
+                    }
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                let _ = ok;
+            });
+        };
+    }
+
+    const FILTERS: [GradientFilter; 3] = [
+        GradientFilter::Central,
+        GradientFilter::Sobel,
+        GradientFilter::Neumann,
+    ];
+
+    /// Calls `f` for every brick of three test volumes (sizes a multiple of 32, which put cells next to the
+    /// storage's last voxel, and odd ones, which leave partial bricks) with the brick's access, window, window
+    /// tables, first voxel, the brick-local points whose every coordinate is one of `near` that lie inside
+    /// the volume, and a name for failures.
+    fn for_each_brick(
+        near: &[i32],
+        mut f: impl FnMut(&BrickAccess, &BrickWindow, &WindowTables, [i32; 3], &[[i32; 3]], &str),
+    ) {
         for dims in [[64usize, 32, 64], [45, 37, 66], [33, 2, 32]] {
             let v = brickcast_testing::volume_from_fn(dims, |x, y, z| {
                 (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
             });
             let bricks = BrickAccess::new(v.bricks());
-            let data = bricks.storage();
-            let near = [0i32, 1, 30, 31];
             for b in 0..v.bricks().brick_count() {
                 let w = bricks.window(b).expect("a small volume's window");
-                let tables = window_tables(&w);
                 let base = v.bricks().brick_coords(b).map(|c| (c * 32) as i32);
-                let mut cells = Vec::new();
-                for &z in &near {
-                    for &y in &near {
-                        for &x in &near {
-                            let l = [x, y, z];
-                            if (0..3).all(|a| base[a] + l[a] < dims[a] as i32) {
-                                cells.push(l);
+                let mut points = Vec::new();
+                for &z in near {
+                    for &y in near {
+                        for &x in near {
+                            let p = [x, y, z];
+                            if (0..3).all(|a| base[a] + p[a] < dims[a] as i32) {
+                                points.push(p);
                             }
                         }
                     }
                 }
-                for filter in [
-                    GradientFilter::Central,
-                    GradientFilter::Sobel,
-                    GradientFilter::Neumann,
-                ] {
-                    for chunk in cells.chunks(S::LANES) {
-                        let lane = |a: usize| {
-                            let mut t = [0i32; crate::simd::MAX_LANES];
-                            for (j, c) in chunk.iter().enumerate() {
-                                t[j] = c[a];
-                            }
-                            s.i_load(&t)
-                        };
-                        let l = [lane(0), lane(1), lane(2)];
-                        let m = s.m_first(chunk.len());
-                        let g = cell_corner_gradients(s, data, &w, &tables, filter, &l, m);
-                        for q in 0..8 {
-                            let got = [0, 1, 2].map(|a| s.f_lanes(g[a][q]));
-                            for (j, c) in chunk.iter().enumerate() {
-                                let p = [q & 1, q >> 1 & 1, q >> 2 & 1].map(|d| d as i32);
-                                let want = gradient_at(
-                                    &bricks,
-                                    filter,
-                                    base[0] + c[0] + p[0],
-                                    base[1] + c[1] + p[1],
-                                    base[2] + c[2] + p[2],
-                                );
-                                assert_eq!(
-                                    [got[0][j], got[1][j], got[2][j]].map(f32::to_bits),
-                                    want.map(f32::to_bits),
-                                    "{dims:?} brick {b} cell {c:?} corner {q} {filter:?}"
-                                );
-                            }
-                        }
-                    }
-                }
+                f(
+                    &bricks,
+                    &w,
+                    &window_tables(&w),
+                    base,
+                    &points,
+                    &format!("{dims:?} brick {b}"),
+                );
             }
         }
     }
 
-    /// Every grid point of every brick with local coordinates near a face (0, 1, 2, 29, 30, 31 or 32 per axis)
-    /// and inside the volume, packed `S::LANES` to a vector: [`gradients`] equals [`gradient_at`].
-    fn grid_gradients_equal_gradient_at<S: Simd>(s: S) {
-        for dims in [[64usize, 32, 64], [45, 37, 66], [33, 2, 32]] {
-            let v = brickcast_testing::volume_from_fn(dims, |x, y, z| {
-                (x * 37.0 + y * y * 1.3 + z * x * 0.7 + (y * 0.9).sin() * 200.0) % 4000.0
-            });
-            let bricks = BrickAccess::new(v.bricks());
-            let data = bricks.storage();
-            let near = [0i32, 1, 2, 29, 30, 31, 32];
-            for b in 0..v.bricks().brick_count() {
-                let w = bricks.window(b).expect("a small volume's window");
-                let tables = window_tables(&w);
-                let base = v.bricks().brick_coords(b).map(|c| (c * 32) as i32);
-                let mut points = Vec::new();
-                for &z in &near {
-                    for &y in &near {
-                        for &x in &near {
-                            let g = [x, y, z];
-                            if (0..3).all(|a| base[a] + g[a] < dims[a] as i32) {
-                                points.push(g);
-                            }
-                        }
+    /// The points of `chunk` (at most `S::LANES`) as lanes of brick-local coordinates.
+    fn lanes<S: Simd>(s: S, chunk: &[[i32; 3]]) -> [S::I; 3] {
+        [0, 1, 2].map(|a| {
+            let mut t = [0i32; crate::simd::MAX_LANES];
+            for (j, c) in chunk.iter().enumerate() {
+                t[j] = c[a];
+            }
+            s.i_load(&t)
+        })
+    }
+
+    /// Asserts that lane `j` of `got` is [`gradient_at`] at `base + chunk[j] + p`, bit for bit, for every
+    /// point of `chunk`.
+    #[allow(clippy::too_many_arguments)]
+    fn assert_gradient_at<S: Simd>(
+        s: S,
+        bricks: &BrickAccess,
+        filter: GradientFilter,
+        base: [i32; 3],
+        chunk: &[[i32; 3]],
+        p: [i32; 3],
+        got: [S::F; 3],
+        what: &str,
+    ) {
+        let got = got.map(|g| s.f_lanes(g));
+        for (j, c) in chunk.iter().enumerate() {
+            let at = [0, 1, 2].map(|a| base[a] + c[a] + p[a]);
+            let want = gradient_at(bricks, filter, at[0], at[1], at[2]);
+            assert_eq!(
+                [got[0][j], got[1][j], got[2][j]].map(f32::to_bits),
+                want.map(f32::to_bits),
+                "{what} point {c:?} + {p:?} {filter:?}"
+            );
+        }
+    }
+
+    /// Every cell of every brick with local coordinates near a face (0, 1, 30 or 31 per axis), packed
+    /// `S::LANES` to a vector: [`cell_corner_gradients`] equals [`gradient_at`] at the eight corners.
+    fn corner_gradients_equal_gradient_at<S: Simd>(s: S) {
+        for_each_brick(&[0, 1, 30, 31], |bricks, w, tables, base, cells, what| {
+            for filter in FILTERS {
+                for chunk in cells.chunks(S::LANES) {
+                    let l = lanes(s, chunk);
+                    let m = s.m_first(chunk.len());
+                    let g = cell_corner_gradients(s, bricks.storage(), w, tables, filter, &l, m);
+                    for q in 0..8 {
+                        let p = [q & 1, q >> 1 & 1, q >> 2 & 1].map(|d| d as i32);
+                        let got = [g[0][q], g[1][q], g[2][q]];
+                        assert_gradient_at(s, bricks, filter, base, chunk, p, got, what);
                     }
                 }
-                // Interior points alone too (the path of constant strides), and mixed with face points.
+            }
+        });
+    }
+
+    /// Every grid point of every brick with local coordinates near a face (0, 1, 2, 29, 30, 31 or 32 per
+    /// axis), packed `S::LANES` to a vector, and the interior ones among them alone (the path of constant
+    /// strides): [`gradients`] equals [`gradient_at`].
+    fn grid_gradients_equal_gradient_at<S: Simd>(s: S) {
+        for_each_brick(
+            &[0, 1, 2, 29, 30, 31, 32],
+            |bricks, w, tables, base, points, what| {
                 let interior: Vec<[i32; 3]> = points
                     .iter()
                     .copied()
                     .filter(|g| g.iter().all(|&c| (1..=30).contains(&c)))
                     .collect();
-                for filter in [
-                    GradientFilter::Central,
-                    GradientFilter::Sobel,
-                    GradientFilter::Neumann,
-                ] {
-                    for set in [&points, &interior] {
+                for filter in FILTERS {
+                    for set in [points, &interior[..]] {
                         for chunk in set.chunks(S::LANES) {
-                            let lane = |a: usize| {
-                                let mut t = [0i32; crate::simd::MAX_LANES];
-                                for (j, c) in chunk.iter().enumerate() {
-                                    t[j] = c[a];
-                                }
-                                s.i_load(&t)
-                            };
-                            let g = [lane(0), lane(1), lane(2)];
+                            let g = lanes(s, chunk);
                             let m = s.m_first(chunk.len());
-                            let r = gradients(s, data, &w, &tables, filter, &g, m);
-                            let got = [0, 1, 2].map(|a| s.f_lanes(r[a]));
-                            for (j, c) in chunk.iter().enumerate() {
-                                let want = gradient_at(
-                                    &bricks,
-                                    filter,
-                                    base[0] + c[0],
-                                    base[1] + c[1],
-                                    base[2] + c[2],
-                                );
-                                assert_eq!(
-                                    [got[0][j], got[1][j], got[2][j]].map(f32::to_bits),
-                                    want.map(f32::to_bits),
-                                    "{dims:?} brick {b} point {c:?} {filter:?}"
-                                );
-                            }
+                            let r = gradients(s, bricks.storage(), w, tables, filter, &g, m);
+                            assert_gradient_at(s, bricks, filter, base, chunk, [0; 3], r, what);
                         }
                     }
                 }
-            }
-        }
+            },
+        );
     }
 
     /// Regression (#11): grid points whose pair reads reach past the storage's last voxel (the gathers'
     /// clamp shifted them) and points on the bricks' faces, on every backend the CPU has.
     #[test]
     fn issue_11_grid_gradients_at_faces_and_storage_end() {
-        grid_gradients_equal_gradient_at(Scalar);
-        #[cfg(target_arch = "x86_64")]
-        for isa in [Isa::Avx2, Isa::Avx512] {
-            if !isa.available() {
-                brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
-                continue;
-            }
-            match isa {
-                Isa::Avx2 => grid_gradients_equal_gradient_at(crate::simd::Avx2::detect().unwrap()),
-                _ => grid_gradients_equal_gradient_at(crate::simd::Avx512::detect().unwrap()),
-            }
-        }
+        on_every_backend!(grid_gradients_equal_gradient_at);
     }
 
-    /// Regression (#11): cells whose row reads reach the storage's first or last voxels (the gathers' clamps shifted
-    /// them) and cells at the bricks' x faces, on every backend the CPU has.
+    /// Regression (#11): cells whose row reads reach the storage's first or last voxels (the gathers' clamp
+    /// shifted them) and cells at the bricks' x faces, on every backend the CPU has.
     #[test]
     fn issue_11_corner_gradients_at_faces_and_storage_end() {
-        corner_gradients_equal_gradient_at(Scalar);
-        #[cfg(target_arch = "x86_64")]
-        for isa in [Isa::Avx2, Isa::Avx512] {
-            if !isa.available() {
-                brickcast_testing::skipped(&format!("{} not available on this CPU", isa.name()));
-                continue;
-            }
-            match isa {
-                Isa::Avx2 => {
-                    corner_gradients_equal_gradient_at(crate::simd::Avx2::detect().unwrap())
-                }
-                _ => corner_gradients_equal_gradient_at(crate::simd::Avx512::detect().unwrap()),
-            }
-        }
+        on_every_backend!(corner_gradients_equal_gradient_at);
     }
 }

@@ -295,4 +295,4 @@ pub(crate) fn cycles() -> u64 {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

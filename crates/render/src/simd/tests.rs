@@ -8,7 +8,7 @@ fn rng(seed: u64) -> impl FnMut() -> f64 {
 }
 
 /// Runs `check` with every available vector backend.
-fn with_backends(check: impl Fn(&dyn Fn(Isa) -> bool)) {
+pub(crate) fn with_backends(check: impl Fn(&dyn Fn(Isa) -> bool)) {
     check(&|isa| {
         let ok = isa.available();
         if !ok {
