@@ -447,7 +447,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         };
         let mut bp = BrickPass {
             base: bc.map(|v| (v * BRICK) as i32),
-            tables: sample::window_tables(&window),
+            tables: sample::window_tables(&window, k.bricks.storage().len()),
             window,
             words,
             cic,

@@ -49,12 +49,40 @@ pub(crate) fn gather_u16<S: Simd>(s: S, t: &[u16], o: usize, i: S::I, m: S::M) -
     s.i_select(at_last, hi, lo)
 }
 
-/// A brick window's offset tables as `u32` (the gathers' element type), per axis, indexed by local `l + 1`.
-pub(crate) type WindowTables = [[u32; brickcast_volume::WINDOW_EDGE]; 3];
+/// What the gradient reads of one brick pass need beyond its window: the window's offset tables as gather
+/// indices, and whether the brick's reads of several voxels at once stay inside the storage (a gather clamps
+/// such a read whole, which shifts it: see the [`Simd`] invariants). Built once per brick pass.
+///
+/// # Invariants
+/// - `offsets[a]` is the window's table of axis `a` (`ox`, `oy`, `oz`) as `u32`, indexed by local `l + 1`.
+/// - `rows_fit` holds only if every four-voxel row read of [`cell_corner_gradients`] lies in the storage.
+/// - `pairs_fit` holds only if every pair read of [`gradients`]' interior path lies in the storage.
+pub(crate) struct WindowTables {
+    pub offsets: [[u32; WINDOW_EDGE]; 3],
+    pub rows_fit: bool,
+    pub pairs_fit: bool,
+}
 
-/// The window tables of `w` for [`gather_u32`](Simd::gather_u32).
-pub(crate) fn window_tables(w: &BrickWindow) -> WindowTables {
-    [w.ox, w.oy, w.oz].map(|t| t.map(|v| v as u32))
+/// The tables of window `w` into a storage of `len` voxels.
+pub(crate) fn window_tables(w: &BrickWindow, len: usize) -> WindowTables {
+    let o = w.origin as i64;
+    // The row reads start at least at local x −1 (table index 1, less one) in the rows of local y and z −1,
+    // and reach at most local 33 on every axis plus three (the tables grow with the local coordinate): only
+    // the storage's first and last bricks can have reads that leave it.
+    let first = o + w.ox[1] as i64 - 1 + w.oy[0] as i64 + w.oz[0] as i64;
+    let reach = o
+        + [w.ox, w.oy, w.oz]
+            .map(|t| t[WINDOW_EDGE - 1] as i64)
+            .iter()
+            .sum::<i64>()
+        + 3;
+    WindowTables {
+        offsets: [w.ox, w.oy, w.oz].map(|t| t.map(|v| v as u32)),
+        rows_fit: first >= 0 && reach < len as i64,
+        // The interior pair reads end one voxel past their stencil's last (the brick's last voxel at most, so
+        // the next brick's first): inside the storage unless this is its last brick.
+        pairs_fit: w.origin + brickcast_volume::BRICK_VOXELS < len,
+    }
 }
 
 /// Stored values at the eight corners of the cells at brick-local `l` (each `0 ..= 31` in active lanes).
@@ -255,10 +283,8 @@ pub(crate) fn gradients<S: Simd>(
     let interior =
         s.i_lt_u(g[0] - one, thirty) & s.i_lt_u(g[1] - one, thirty) & s.i_lt_u(g[2] - one, thirty);
     let zero = s.f_splat(0.0);
-    // The pair reads below end one voxel past the stencil's last (the brick's last voxel at most, so the next
-    // brick's first): not in the storage's last brick, where the gathers' clamp would shift that pair.
-    let pairs_fit = o + brickcast_volume::BRICK_VOXELS < data.len();
-    if pairs_fit && s.m_bits(m & !interior) == 0 {
+    // (Not in the storage's last brick, where the gathers' clamp would shift the last pair.)
+    if tables.pairs_fit && s.m_bits(m & !interior) == 0 {
         // Every stencil inside the brick: neighbours at constant strides.
         let rel = g[0] + s.i_shl::<5>(g[1]) + s.i_shl::<10>(g[2]);
         if filter == GradientFilter::Central {
@@ -289,7 +315,7 @@ pub(crate) fn gradients<S: Simd>(
     let mut off = [[s.i_splat(0); 3]; 3];
     for a in 0..3 {
         for d in 0..3 {
-            off[a][d] = s.gather_u32(&tables[a], g[a] + s.i_splat(d as i32), m);
+            off[a][d] = s.gather_u32(&tables.offsets[a], g[a] + s.i_splat(d as i32), m);
         }
     }
     if filter == GradientFilter::Central {
@@ -351,7 +377,7 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     let mut off = [[s.i_splat(0); 4]; 3];
     for a in 0..3 {
         for d in 0..4 {
-            off[a][d] = s.table32(window32(&tables[a], d), l[a]);
+            off[a][d] = s.table32(window32(&tables.offsets[a], d), l[a]);
         }
     }
     // A row's four voxels read from local x `l − 1` onwards, where x `l` lies at `off[0][1]`: exact while the
@@ -379,18 +405,9 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     for dx in [0, 2, 3] {
         fix[dx] = s.m_bits(!s.i_eq(off[0][dx], x0 + s.i_splat(dx as i32)) & m);
     }
-    // The row reads start at least at local x −1 (table index 1, less one) in the rows of local y and z −1,
-    // and reach at most local 33 on every axis plus three (the tables grow with the local coordinate). Only
-    // a brick whose reads could leave the storage (the first and the last) has them clamped, which shifts
+    // In a brick whose row reads could leave the storage (its first and last), the gathers' clamp shifts
     // them: there every voxel of every lane is read on its own.
-    let first = o as i64 + w.ox[1] as i64 - 1 + w.oy[0] as i64 + w.oz[0] as i64;
-    let reach = o as i64
-        + [w.ox, w.oy, w.oz]
-            .map(|t| t[WINDOW_EDGE - 1] as i64)
-            .iter()
-            .sum::<i64>()
-        + 3;
-    if first < 0 || reach >= data.len() as i64 {
+    if !tables.rows_fit {
         fix = [s.m_bits(m); 4];
     }
     let mut fixing = fix[0] | fix[1] | fix[2] | fix[3];
@@ -723,7 +740,7 @@ mod tests {
                 f(
                     &bricks,
                     &w,
-                    &window_tables(&w),
+                    &window_tables(&w, bricks.storage().len()),
                     base,
                     &points,
                     &format!("{dims:?} brick {b}"),
