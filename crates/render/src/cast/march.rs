@@ -18,7 +18,7 @@ use crate::Counters;
 use brickcast_accel::BrickNodes;
 use brickcast_volume::{BRICK, BRICK_SHIFT};
 
-/// [`march`]'s `SKIP` values: [`crate::Skip`] as a number, each mode adding to the one before.
+/// [`march_rays`]'s `SKIP` values: [`crate::Skip`] as a number, each mode adding to the one before.
 pub(crate) const SKIP_NONE: u8 = 0;
 pub(crate) const SKIP_BRICKS: u8 = 1;
 pub(crate) const SKIP_OCTREE: u8 = 2;
@@ -37,7 +37,8 @@ pub(crate) const CHUNK: usize = 8192;
 /// vectors.
 pub(crate) struct Samples {
     pub len: usize,
-    /// The sample's ray and brick-local cell: `ray << 15 | z << 10 | y << 5 | x` ([`key`]).
+    /// The sample's ray and brick-local cell: `ray << 15 | z << 10 | y << 5 | x` (read back by [`key_ray`] and
+    /// [`key_cell`]).
     pub key: Column<i32>,
     /// Trilinear weights.
     pub fx: Column<f32>,
