@@ -103,12 +103,7 @@ fn check_volume(name: &str, vol: &Volume) {
                     ..Default::default()
                 }
                 .with_size(88, 88);
-                let reference = r
-                    .render(&RenderRequest {
-                        reference: true,
-                        ..base.clone()
-                    })
-                    .unwrap();
+                let reference = common::reference(&r, &base);
                 let whole = r
                     .render(&RenderRequest {
                         crop: None,

@@ -35,12 +35,7 @@ fn check(name: &str, vol: &Volume) {
                 ..Default::default()
             }
             .with_size(size, size);
-            let reference = r
-                .render(&RenderRequest {
-                    reference: true,
-                    ..base.clone()
-                })
-                .unwrap();
+            let reference = common::reference(&r, &base);
             assert!(
                 reference.counters.samples_visible > 0,
                 "{name} {what}: empty"

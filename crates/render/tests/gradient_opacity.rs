@@ -61,12 +61,7 @@ fn check_volume(name: &str, vol: &Volume) {
             ..Default::default()
         }
         .with_size(80, 80);
-        let reference = r
-            .render(&RenderRequest {
-                reference: true,
-                ..base.clone()
-            })
-            .unwrap();
+        let reference = common::reference(&r, &base);
         let plain = r
             .render(&RenderRequest {
                 reference: true,

@@ -41,12 +41,7 @@ fn check_volume(name: &str, vol: &Volume, isos: &[f64]) {
                         ..Default::default()
                     }
                     .with_size(88, 88);
-                    let reference = r
-                        .render(&RenderRequest {
-                            reference: true,
-                            ..base.clone()
-                        })
-                        .unwrap();
+                    let reference = common::reference(&r, &base);
                     let hits = reference
                         .image
                         .pixels

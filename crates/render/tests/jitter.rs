@@ -95,12 +95,7 @@ fn issue14_jitter_on_off_and_reseeded_matches_reference() {
                     ..Default::default()
                 }
                 .with_size(96, 96);
-                let reference = r
-                    .render(&RenderRequest {
-                        reference: true,
-                        ..base.clone()
-                    })
-                    .unwrap();
+                let reference = common::reference(&r, &base);
                 for isa in isas() {
                     for skip in [Skip::None, Skip::Bricks, Skip::Octree, Skip::All] {
                         let f = r

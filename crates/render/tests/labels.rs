@@ -337,12 +337,7 @@ fn check_volume(name: &str, vol: &Volume, labels: LabelVolume) {
             ..Default::default()
         }
         .with_size(80, 80);
-        let reference = r
-            .render(&RenderRequest {
-                reference: true,
-                ..base.clone()
-            })
-            .unwrap();
+        let reference = common::reference(&r, &base);
         let plain = r
             .render(&RenderRequest {
                 reference: true,

@@ -72,12 +72,7 @@ fn check_volume(name: &str, vol: &Volume, inside: [f64; 3]) {
                 ..Default::default()
             }
             .with_size(80, 72);
-            let reference = r
-                .render(&RenderRequest {
-                    reference: true,
-                    ..base.clone()
-                })
-                .unwrap();
+            let reference = common::reference(&r, &base);
             assert!(
                 reference.image.pixels.iter().any(|p| p[3] > 0.1),
                 "{name} {view} {tf} {mode:?}: the reference shows nothing"
@@ -132,12 +127,7 @@ fn issue14_eye_on_brick_faces_matches_reference() {
                 ..Default::default()
             }
             .with_size(64, 64);
-            let reference = r
-                .render(&RenderRequest {
-                    reference: true,
-                    ..base.clone()
-                })
-                .unwrap();
+            let reference = common::reference(&r, &base);
             for threads in [1, 2] {
                 let f = r
                     .render(&RenderRequest {

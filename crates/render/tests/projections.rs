@@ -44,12 +44,7 @@ fn check_volume(name: &str, vol: &Volume, tf: &str, windows: &[(Window, &[BlendM
                     ..Default::default()
                 }
                 .with_size(SIZE, SIZE);
-                let reference = r
-                    .render(&RenderRequest {
-                        reference: true,
-                        ..base.clone()
-                    })
-                    .unwrap();
+                let reference = common::reference(&r, &base);
                 // A picture, not a flat field.
                 let levels: std::collections::BTreeSet<u8> =
                     reference.image.to_rgb8().chunks(3).map(|p| p[0]).collect();

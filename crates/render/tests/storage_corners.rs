@@ -40,12 +40,7 @@ fn issue_11_corner_cells_of_the_storage_match_reference() {
                 ..Default::default()
             }
             .with_size(128, 128);
-            let reference = r
-                .render(&RenderRequest {
-                    reference: true,
-                    ..base.clone()
-                })
-                .unwrap();
+            let reference = common::reference(&r, &base);
             assert!(
                 reference.counters.samples_visible > 0,
                 "an empty reference image"

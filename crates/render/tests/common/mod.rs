@@ -1,7 +1,7 @@
 //! Helpers shared by the render crate's integration tests.
 #![allow(dead_code)]
 
-use brickcast_render::{GradientCache, Image, Isa, RenderRequest, Renderer, Skip};
+use brickcast_render::{Frame, GradientCache, Image, Isa, RenderRequest, Renderer, Skip};
 use brickcast_volume::Volume;
 
 /// The instruction sets this CPU has; the others are reported as skipped.
@@ -38,6 +38,19 @@ pub fn scan(rel: &str) -> Option<Volume> {
 pub fn phantom(n: usize) -> Volume {
     brickcast_formats::phantom::generate([n, n, n], u64::MAX, &brickcast_formats::no_progress)
         .expect("phantom")
+}
+
+/// The plain reference renderer's frame of `base` (one thread, nothing skipped or cached): what every
+/// accelerated frame of it must equal.
+pub fn reference<V: std::ops::Deref<Target = Volume>>(
+    r: &Renderer<V>,
+    base: &RenderRequest,
+) -> Frame {
+    r.render(&RenderRequest {
+        reference: true,
+        ..base.clone()
+    })
+    .expect("a valid request")
 }
 
 /// Every gradient cache, on 1 and 2 threads: the `caches` of [`assert_accelerated_match`] for a feature
