@@ -1,6 +1,8 @@
 //! Issue #2: acceleration memory, counted by the structures themselves, stays within 10% of the volume's
 //! bytes; and the CIC never calls a cell invisible that holds a visible sample.
 
+mod common;
+
 use brickcast_accel::ClassifyMode;
 use brickcast_render::tf::Units;
 use brickcast_render::{Camera, RenderRequest, Renderer, TransferFunction};
@@ -48,26 +50,15 @@ fn check_budget(name: &str, vol: &Volume) {
 
 #[test]
 fn issue2_accel_memory_within_budget_phantom() {
-    let vol = brickcast_formats::phantom::generate(
-        [192, 192, 192],
-        u64::MAX,
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
+    let vol = common::phantom(192);
     check_budget("phantom", &vol);
 }
 
 #[test]
 fn issue2_accel_memory_within_budget_lidc() {
-    let Some(p) = brickcast_testing::data_path("lidc-chest-ct-dicom/dicom") else {
+    let Some(vol) = common::scan("lidc-chest-ct-dicom/dicom") else {
         return;
     };
-    let (vol, _) = brickcast_formats::load(
-        p.to_str().unwrap(),
-        &Default::default(),
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
     check_budget("lidc", &vol);
 }
 
@@ -76,12 +67,7 @@ fn issue2_cic_is_conservative() {
     // After frames from several directions, every cell the CIC marked must have an invisible corner range,
     // so no visible sample can lie in it. Checked through the public image contract: the accelerated image with a
     // warm CIC equals the reference for new views, and the marked count only grows.
-    let vol = brickcast_formats::phantom::generate(
-        [96, 96, 96],
-        u64::MAX,
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
+    let vol = common::phantom(96);
     let r = Renderer::new(&vol);
     let mut marked = 0;
     for az in [0.0, 70.0, 140.0, 210.0, 280.0] {

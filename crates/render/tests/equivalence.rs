@@ -98,27 +98,16 @@ fn check_volume(name: &str, vol: &Volume, filters: &[GradientFilter]) {
 
 #[test]
 fn issue2_phantom_accelerations_match_reference() {
-    let vol = brickcast_formats::phantom::generate(
-        [160, 160, 160],
-        u64::MAX,
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
+    let vol = common::phantom(160);
     use GradientFilter::*;
     check_volume("phantom", &vol, &[Neumann, Sobel, Central]);
 }
 
 #[test]
 fn issue2_lidc_accelerations_match_reference() {
-    let Some(p) = brickcast_testing::data_path("lidc-chest-ct-dicom/dicom") else {
+    let Some(vol) = common::scan("lidc-chest-ct-dicom/dicom") else {
         return;
     };
-    let (vol, _) = brickcast_formats::load(
-        p.to_str().unwrap(),
-        &Default::default(),
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
     use GradientFilter::*;
     check_volume("lidc", &vol, &[Neumann, Central, Sobel]);
 }
@@ -126,12 +115,7 @@ fn issue2_lidc_accelerations_match_reference() {
 #[test]
 fn issue2_cic_warm_and_after_tf_change_matches_reference() {
     // The CIC fills up over frames and is reset incrementally on TF changes: images must stay exact.
-    let vol = brickcast_formats::phantom::generate(
-        [128, 128, 128],
-        u64::MAX,
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
+    let vol = common::phantom(128);
     let r = Renderer::new(&vol);
     let isas = isas();
     for tf_name in ["ct-bone", "ct-vessels", "ct-soft-tissue", "ct-bone"] {
@@ -179,21 +163,8 @@ fn issue2_cic_warm_and_after_tf_change_matches_reference() {
 /// steps too, cold and warm, on the phantom and on the chest CT.
 #[test]
 fn issue2_other_steps_match_reference() {
-    let phantom = brickcast_formats::phantom::generate(
-        [128, 128, 128],
-        u64::MAX,
-        &brickcast_formats::no_progress,
-    )
-    .unwrap();
-    let lidc = brickcast_testing::data_path("lidc-chest-ct-dicom/dicom").map(|p| {
-        brickcast_formats::load(
-            p.to_str().unwrap(),
-            &Default::default(),
-            &brickcast_formats::no_progress,
-        )
-        .unwrap()
-        .0
-    });
+    let phantom = common::phantom(128);
+    let lidc = common::scan("lidc-chest-ct-dicom/dicom");
     let cams = [
         Camera::default().with_azimuth(25.0).with_elevation(10.0),
         Camera::default()
