@@ -64,6 +64,72 @@ impl Avx2 {
 }
 
 impl Avx512 {
+    /// The sixteen lanes of `i` as unsigned numbers, two per 64-bit extract.
+    ///
+    /// The sixteen-lane gathers are built from these and plain loads, as the AVX2 ones are, except
+    /// `gather_u16x4`. On AMD Zen 5 (2026-12-24, a C loop of independent gathers from a 64 KiB table) a
+    /// hardware gather of sixteen 32-bit values took 4.5 ns against 3.0 ns for sixteen loads and inserts, and
+    /// in the render core the loads gave 7–8% fewer cycles per frame (chest CT, ct-bone, 512², step 0.5); the
+    /// four-`u16` reads of `gather_u16x4` were slower as loads than as two 64-bit gathers, and stay gathers.
+    #[inline(always)]
+    fn lanes_u32(self, i: __m512i) -> [u32; 16] {
+        // SAFETY: AVX-512F (the token), no memory access.
+        let e: [u64; 8] = unsafe {
+            let q = [
+                _mm512_castsi512_si128(i),
+                _mm512_extracti32x4_epi32::<1>(i),
+                _mm512_extracti32x4_epi32::<2>(i),
+                _mm512_extracti32x4_epi32::<3>(i),
+            ];
+            [
+                _mm_cvtsi128_si64(q[0]) as u64,
+                _mm_extract_epi64::<1>(q[0]) as u64,
+                _mm_cvtsi128_si64(q[1]) as u64,
+                _mm_extract_epi64::<1>(q[1]) as u64,
+                _mm_cvtsi128_si64(q[2]) as u64,
+                _mm_extract_epi64::<1>(q[2]) as u64,
+                _mm_cvtsi128_si64(q[3]) as u64,
+                _mm_extract_epi64::<1>(q[3]) as u64,
+            ]
+        };
+        let mut out = [0u32; 16];
+        for k in 0..8 {
+            out[2 * k] = e[k] as u32;
+            out[2 * k + 1] = (e[k] >> 32) as u32;
+        }
+        out
+    }
+
+    /// The floats `t[at[l]]` and `t[at[l] + 1]` for the sixteen lanes `l`: the first ones, then the second.
+    ///
+    /// # Safety
+    /// AVX-512F; for every lane, `t + at[l]` and the float after it must be readable.
+    #[inline(always)]
+    unsafe fn pairs(self, t: *const f32, at: &[u32; 16]) -> (F16, F16) {
+        // SAFETY: the caller's contract; `movsd` and `movhpd` need no alignment.
+        unsafe {
+            let pair = |l: usize| t.add(at[l] as usize).cast::<f64>();
+            // q[j] holds the pairs of lanes 2j and 2j + 1.
+            let q = [
+                _mm_loadh_pd(_mm_load_sd(pair(0)), pair(1)),
+                _mm_loadh_pd(_mm_load_sd(pair(2)), pair(3)),
+                _mm_loadh_pd(_mm_load_sd(pair(4)), pair(5)),
+                _mm_loadh_pd(_mm_load_sd(pair(6)), pair(7)),
+                _mm_loadh_pd(_mm_load_sd(pair(8)), pair(9)),
+                _mm_loadh_pd(_mm_load_sd(pair(10)), pair(11)),
+                _mm_loadh_pd(_mm_load_sd(pair(12)), pair(13)),
+                _mm_loadh_pd(_mm_load_sd(pair(14)), pair(15)),
+            ];
+            // u's 128-bit parts hold lanes 0–1, 4–5, 8–9, 12–13; v's the lanes after each.
+            let u = join4(q[0], q[2], q[4], q[6]);
+            let v = join4(q[1], q[3], q[5], q[7]);
+            (
+                F16(_mm512_shuffle_ps::<0x88>(u, v)),
+                F16(_mm512_shuffle_ps::<0xDD>(u, v)),
+            )
+        }
+    }
+
     /// The token, when this CPU has AVX-512F, BW, DQ and VL (and so AVX2).
     pub fn detect() -> Option<Self> {
         (is_x86_feature_detected!("avx512f")
@@ -351,66 +417,165 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn gather_f32x2(self, t: &[f32], i: I16) -> (F16, F16) {
         assert!(t.len() >= 2 && t.len() <= i32::MAX as usize);
-        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte element read at
-        // `t + 4·i` covers `t[i]` and `t[i + 1]`, both in bounds.
+        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 2`, so each 8-byte load at `t + i`
+        // covers `t[i]` and `t[i + 1]`, both in bounds.
         unsafe {
-            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 2));
-            let p = t.as_ptr().cast::<i64>();
-            let a = _mm512_castsi512_ps(_mm512_i32gather_epi64::<4>(_mm512_castsi512_si256(i), p));
-            let b = _mm512_castsi512_ps(_mm512_i32gather_epi64::<4>(
-                _mm512_extracti64x4_epi64::<1>(i),
-                p,
-            ));
-            // Lanes 0–7 are pairs in `a`, lanes 8–15 in `b`: first elements are the even floats.
-            let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-            let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-            (
-                F16(_mm512_permutex2var_ps(a, even, b)),
-                F16(_mm512_permutex2var_ps(a, odd, b)),
-            )
+            let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 2)));
+            self.pairs(t.as_ptr(), &at)
         }
     }
     #[inline(always)]
     fn gather_f32x6(self, t: &[f32], i: I16) -> [F16; 6] {
         assert!(t.len() >= 8 && t.len() <= i32::MAX as usize);
-        // Three pair gathers (as many as three separate tables would take), at `i`, `i + 2` and `i + 4`.
-        // SAFETY: AVX-512F, no memory access (the pair gathers check their own bounds).
-        let i = I16(unsafe { _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 8)) });
-        let (a, b) = self.gather_f32x2(t, i);
-        let (c, d) = self.gather_f32x2(t, i + self.i_splat(2));
-        let (e, f) = self.gather_f32x2(t, i + self.i_splat(4));
-        [a, b, c, d, e, f]
+        // Sixteen plain loads of eight floats, one per lane, transposed.
+        // SAFETY: AVX-512F/DQ. Indices are clamped (as unsigned) to `len − 8`, so each load of eight floats at
+        // `t + i` lies inside `t`; `loadu` needs no alignment.
+        unsafe {
+            let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 8)));
+            let p = t.as_ptr();
+            // Row r holds lane r's eight floats in its low half and lane r + 8's in its high half (a macro,
+            // not a closure: a closure would be compiled without AVX-512).
+            macro_rules! row {
+                ($r:literal) => {
+                    _mm512_insertf32x8::<1>(
+                        _mm512_castps256_ps512(_mm256_loadu_ps(p.add(at[$r] as usize))),
+                        _mm256_loadu_ps(p.add(at[$r + 8] as usize)),
+                    )
+                };
+            }
+            let r = [
+                row!(0),
+                row!(1),
+                row!(2),
+                row!(3),
+                row!(4),
+                row!(5),
+                row!(6),
+                row!(7),
+            ];
+            // The AVX2 backend's 8×8 transpose in each half: pairs of rows interleaved, then pairs of pairs
+            // (both within 128-bit parts); then the parts put in lane order.
+            let t0 = _mm512_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm512_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm512_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm512_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm512_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm512_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm512_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm512_unpackhi_ps(r[6], r[7]);
+            let s0 = _mm512_shuffle_ps::<0x44>(t0, t2);
+            let s1 = _mm512_shuffle_ps::<0xEE>(t0, t2);
+            let s2 = _mm512_shuffle_ps::<0x44>(t1, t3);
+            let s3 = _mm512_shuffle_ps::<0xEE>(t1, t3);
+            let s4 = _mm512_shuffle_ps::<0x44>(t4, t6);
+            let s5 = _mm512_shuffle_ps::<0xEE>(t4, t6);
+            let s6 = _mm512_shuffle_ps::<0x44>(t5, t7);
+            let s7 = _mm512_shuffle_ps::<0xEE>(t5, t7);
+            // s_k's parts: lanes 0–3 (or 4–7) at float k and k + 4, then lanes 8–11 (or 12–15) at both.
+            let lo = _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27);
+            let hi = _mm512_setr_epi32(4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31);
+            [
+                F16(_mm512_permutex2var_ps(s0, lo, s4)),
+                F16(_mm512_permutex2var_ps(s1, lo, s5)),
+                F16(_mm512_permutex2var_ps(s2, lo, s6)),
+                F16(_mm512_permutex2var_ps(s3, lo, s7)),
+                F16(_mm512_permutex2var_ps(s0, hi, s4)),
+                F16(_mm512_permutex2var_ps(s1, hi, s5)),
+            ]
+        }
     }
     #[inline(always)]
     fn gather_f32(self, t: &[f32], i: I16, m: M16) -> F16 {
         assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
-        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 1`, which is below 2^31, so every
-        // active lane reads `t[0..len]`; masked-off lanes read nothing.
+        // SAFETY: AVX-512F. Indices are clamped (as unsigned) to `len − 1` < 2^31, so every lane's read is
+        // inside `t` (masked-off lanes read too, and are cleared).
         F16(unsafe {
-            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1));
-            _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m.0, i, t.as_ptr())
+            let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1)));
+            let g = |l: usize| *t.get_unchecked(at[l] as usize);
+            let v = _mm512_setr_ps(
+                g(0),
+                g(1),
+                g(2),
+                g(3),
+                g(4),
+                g(5),
+                g(6),
+                g(7),
+                g(8),
+                g(9),
+                g(10),
+                g(11),
+                g(12),
+                g(13),
+                g(14),
+                g(15),
+            );
+            _mm512_maskz_mov_ps(m.0, v)
         })
     }
     #[inline(always)]
     fn gather_u32(self, t: &[u32], i: I16, m: M16) -> I16 {
         assert!(!t.is_empty() && t.len() <= i32::MAX as usize);
-        // SAFETY: as `gather_f32`: clamped indices, every active lane reads inside `t`.
+        // SAFETY: as `gather_f32`.
         I16(unsafe {
-            let i = _mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1));
-            _mm512_mask_i32gather_epi32::<4>(_mm512_setzero_si512(), m.0, i, t.as_ptr().cast())
+            let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1)));
+            let g = |l: usize| *t.get_unchecked(at[l] as usize) as i32;
+            let v = _mm512_setr_epi32(
+                g(0),
+                g(1),
+                g(2),
+                g(3),
+                g(4),
+                g(5),
+                g(6),
+                g(7),
+                g(8),
+                g(9),
+                g(10),
+                g(11),
+                g(12),
+                g(13),
+                g(14),
+                g(15),
+            );
+            _mm512_maskz_mov_epi32(m.0, v)
         })
     }
     #[inline(always)]
     fn gather_u16x2(self, t: &[u16], o: usize, i: I16, m: M16) -> I16 {
         let (lo, hi) = span_bounds(t.len(), o, 2);
         // SAFETY: AVX-512F. `o ≤ len − 2` (checked by `span_bounds`), so `t.as_ptr() + o` is in bounds;
-        // indices are clamped to [lo, hi], so every active lane reads the four bytes at `o + i` and
-        // `o + i + 1`, both in `0..len` (byte offsets `2·i` stay within ±4 GiB of the base).
+        // indices are clamped to [lo, hi], so every lane reads the four bytes at `o + i` and `o + i + 1`,
+        // both in `0..len` (unaligned; masked-off lanes are cleared after).
         I16(unsafe {
             let i = _mm512_max_epi32(i.0, _mm512_set1_epi32(lo));
             let i = _mm512_min_epi32(i, _mm512_set1_epi32(hi));
+            let at = self.lanes_u32(i);
             let base = t.as_ptr().add(o);
-            _mm512_mask_i32gather_epi32::<2>(_mm512_setzero_si512(), m.0, i, base.cast())
+            let g = |l: usize| {
+                base.offset(at[l] as i32 as isize)
+                    .cast::<i32>()
+                    .read_unaligned()
+            };
+            let v = _mm512_setr_epi32(
+                g(0),
+                g(1),
+                g(2),
+                g(3),
+                g(4),
+                g(5),
+                g(6),
+                g(7),
+                g(8),
+                g(9),
+                g(10),
+                g(11),
+                g(12),
+                g(13),
+                g(14),
+                g(15),
+            );
+            _mm512_maskz_mov_epi32(m.0, v)
         })
     }
     #[inline(always)]
@@ -447,6 +612,17 @@ impl Simd for Avx512 {
         for &x in &l[..16] {
             super::prefetch_one(t, o, x);
         }
+    }
+}
+
+/// One 512-bit vector of four 128-bit parts, `a` lowest.
+#[inline(always)]
+fn join4(a: __m128d, b: __m128d, c: __m128d, d: __m128d) -> __m512 {
+    // SAFETY: callers run only with the AVX-512 token (AVX-512F/DQ); no memory access.
+    unsafe {
+        let lo = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(a), b);
+        let hi = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(c), d);
+        _mm512_castpd_ps(_mm512_insertf64x4::<1>(_mm512_castpd256_pd512(lo), hi))
     }
 }
 
