@@ -118,7 +118,7 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
                 s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(d));
             }
         }
-        let v = sample::corners(s, data, &bp.window, &l, act);
+        let v = sample::corners(s, data, &bp.window, &bp.tables, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
         let (val, a) = match k.mode {
             ClassifyMode::Post => sample::classify_post(s, k.lut, &vf, mn, mx, &f),

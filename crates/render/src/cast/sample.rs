@@ -85,12 +85,14 @@ pub(crate) fn window_tables(w: &BrickWindow, len: usize) -> WindowTables {
     }
 }
 
-/// Stored values at the eight corners of the cells at brick-local `l` (each `0 ..= 31` in active lanes).
+/// Stored values at the eight corners of the cells at brick-local `l` (each `0 ..= 31` in active lanes), in
+/// the brick of window `w` and tables `tables`.
 #[inline(always)]
 pub(crate) fn corners<S: Simd>(
     s: S,
     data: &[u16],
     w: &BrickWindow,
+    tables: &WindowTables,
     l: &[S::I; 3],
     m: S::M,
 ) -> [S::I; 8] {
@@ -112,6 +114,40 @@ pub(crate) fn corners<S: Simd>(
     let dx = s.i_select(s.i_eq(l[0], edge), s.i_splat(w.step31[0]), s.i_splat(1));
     let dy = s.i_select(s.i_eq(l[1], edge), s.i_splat(w.step31[1]), s.i_splat(32));
     let dz = s.i_select(s.i_eq(l[2], edge), s.i_splat(w.step31[2]), s.i_splat(1024));
+    if tables.pairs_fit {
+        // Still x neighbours paired, from the four (y, z) corners wherever they lie: exact for the lanes off
+        // the x face. Lanes on it (a cell at x 31: some lane of most vectors of sixteen, where a lane anywhere
+        // on a far face took every lane down the path below) read their x + 1 corners on their own. A pair
+        // read starting at a brick's last voxel ends at most at the next brick's first (`pairs_fit`).
+        let (v0, v1) = split(s, s.gather_u16x2(data, o, rel, m));
+        let (v2, v3) = split(s, s.gather_u16x2(data, o, rel + dy, m));
+        let (v4, v5) = split(s, s.gather_u16x2(data, o, rel + dz, m));
+        let (v6, v7) = split(s, s.gather_u16x2(data, o, rel + dy + dz, m));
+        let xf = s.i_eq(l[0], edge) & m;
+        if s.m_bits(xf) == 0 {
+            return [v0, v1, v2, v3, v4, v5, v6, v7];
+        }
+        let r = rel + dx;
+        let low = s.i_splat(0xffff);
+        let x1 = [
+            s.gather_u16x2(data, o, r, xf) & low,
+            s.gather_u16x2(data, o, r + dy, xf) & low,
+            s.gather_u16x2(data, o, r + dz, xf) & low,
+            s.gather_u16x2(data, o, r + dy + dz, xf) & low,
+        ];
+        return [
+            v0,
+            s.i_select(xf, x1[0], v1),
+            v2,
+            s.i_select(xf, x1[1], v3),
+            v4,
+            s.i_select(xf, x1[2], v5),
+            v6,
+            s.i_select(xf, x1[3], v7),
+        ];
+    }
+    // The storage's last brick: every corner read on its own (a pair starting at its last voxel would run
+    // past the storage's end, and the gather's clamp would shift it).
     [
         gather_u16(s, data, o, rel, m),
         gather_u16(s, data, o, rel + dx, m),

@@ -93,7 +93,7 @@ pub(crate) fn shade<S: Simd, const GC: u8>(
         let mut rgb = match k.mode {
             ClassifyMode::Post => sample::color_post(s, k.lut, val),
             ClassifyMode::Pre => {
-                let v = sample::corners(s, data, &bp.window, &l, m);
+                let v = sample::corners(s, data, &bp.window, &bp.tables, &l, m);
                 sample::color_pre(s, k.lut, &v, &f, val, m)
             }
         };
