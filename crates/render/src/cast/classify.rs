@@ -56,10 +56,11 @@ fn drop_marked<S: Simd>(s: S, bits: &[u32], buf: &mut Samples, c: &mut Counters)
             s.f_load(&c_fy[i..]),
             s.f_load(&c_fz[i..]),
         ];
-        s.i_store(s.i_compress(keep, key), &mut c_key[kept..]);
-        s.f_store(s.f_compress(keep, f[0]), &mut c_fx[kept..]);
-        s.f_store(s.f_compress(keep, f[1]), &mut c_fy[kept..]);
-        s.f_store(s.f_compress(keep, f[2]), &mut c_fz[kept..]);
+        let plan = s.compress_plan(keep);
+        s.i_store(s.i_compress_by(plan, key), &mut c_key[kept..]);
+        s.f_store(s.f_compress_by(plan, f[0]), &mut c_fx[kept..]);
+        s.f_store(s.f_compress_by(plan, f[1]), &mut c_fy[kept..]);
+        s.f_store(s.f_compress_by(plan, f[2]), &mut c_fz[kept..]);
         let k = s.m_bits(keep).count_ones() as usize;
         c.skipped_cic += (n - k) as u64;
         kept += k;
@@ -152,12 +153,13 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
         if vis_bits != 0 {
             // Written at or before where the batch was read (kept ≤ i).
             let at = kept.min(i);
-            s.i_store(s.i_compress(vis, key), &mut c_key[at..]);
-            s.f_store(s.f_compress(vis, f[0]), &mut c_fx[at..]);
-            s.f_store(s.f_compress(vis, f[1]), &mut c_fy[at..]);
-            s.f_store(s.f_compress(vis, f[2]), &mut c_fz[at..]);
-            s.f_store(s.f_compress(vis, val), &mut c_val[at..]);
-            s.f_store(s.f_compress(vis, a), &mut c_alpha[at..]);
+            let plan = s.compress_plan(vis);
+            s.i_store(s.i_compress_by(plan, key), &mut c_key[at..]);
+            s.f_store(s.f_compress_by(plan, f[0]), &mut c_fx[at..]);
+            s.f_store(s.f_compress_by(plan, f[1]), &mut c_fy[at..]);
+            s.f_store(s.f_compress_by(plan, f[2]), &mut c_fz[at..]);
+            s.f_store(s.f_compress_by(plan, val), &mut c_val[at..]);
+            s.f_store(s.f_compress_by(plan, a), &mut c_alpha[at..]);
             kept = at + vis_bits.count_ones() as usize;
         }
         i += n;

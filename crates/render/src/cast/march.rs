@@ -625,10 +625,11 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
             s.i_to_f(s.i_shr::<8>(lo[1])) * unit,
             s.i_to_f(s.i_shr::<8>(lo[2])) * unit,
         ];
-        s.i_store(s.i_compress(act, key), &mut out_key[n..]);
-        s.f_store(s.f_compress(act, f[0]), &mut out_fx[n..]);
-        s.f_store(s.f_compress(act, f[1]), &mut out_fy[n..]);
-        s.f_store(s.f_compress(act, f[2]), &mut out_fz[n..]);
+        let plan = s.compress_plan(act);
+        s.i_store(s.i_compress_by(plan, key), &mut out_key[n..]);
+        s.f_store(s.f_compress_by(plan, f[0]), &mut out_fx[n..]);
+        s.f_store(s.f_compress_by(plan, f[1]), &mut out_fy[n..]);
+        s.f_store(s.f_compress_by(plan, f[2]), &mut out_fz[n..]);
         n += s.m_bits(act).count_ones() as usize;
         // Every lane one sample on, in exact fixed point: the low words' unsigned wrap carries.
         for a in 0..3 {

@@ -194,10 +194,11 @@ fn cell_gradients<S: Simd>(
     if nm > 0 {
         // The missing cells, compacted to the first lanes.
         let mm = s.m_from_bits(misses);
+        let plan = s.compress_plan(mm);
         let lc = [
-            s.i_compress(mm, l[0]),
-            s.i_compress(mm, l[1]),
-            s.i_compress(mm, l[2]),
+            s.i_compress_by(plan, l[0]),
+            s.i_compress_by(plan, l[1]),
+            s.i_compress_by(plan, l[2]),
         ];
         let data = k.bricks.storage();
         let mut lanes = [0usize; MAX_LANES];

@@ -207,9 +207,14 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     /// Stores the lanes into the first [`Simd::LANES`] entries of `out`.
     fn i_store(self, a: Self::I, out: &mut [i32]);
     /// The lanes of `m` moved to the front, in order (the lanes after them unspecified).
-    fn f_compress(self, m: Self::M, a: Self::F) -> Self::F;
-    /// The lanes of `m` moved to the front, in order (the lanes after them unspecified).
     fn i_compress(self, m: Self::M, a: Self::I) -> Self::I;
+    /// The moves of [`Simd::i_compress`] by mask `m`, to apply to several vectors: a lane index per lane.
+    fn compress_plan(self, m: Self::M) -> Self::I;
+    /// The lanes of the mask that made `plan` ([`Simd::compress_plan`]) moved to the front, in order (the lanes
+    /// after them unspecified).
+    fn f_compress_by(self, plan: Self::I, a: Self::F) -> Self::F;
+    /// [`Simd::i_compress`] by the mask that made `plan` ([`Simd::compress_plan`]).
+    fn i_compress_by(self, plan: Self::I, a: Self::I) -> Self::I;
     /// `t[at ..][..LANES]`, zero-extended: consecutive `u16` values.
     fn load_u16(self, t: &[u16], at: usize) -> Self::I;
     /// `t[i & 7]` per lane: a lookup in a table held in one register (one permute; [`Simd::table16`] takes

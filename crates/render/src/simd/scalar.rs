@@ -200,11 +200,19 @@ impl Simd for Scalar {
         out[0] = a.0;
     }
     #[inline(always)]
-    fn f_compress(self, _m: bool, a: f32) -> f32 {
+    fn i_compress(self, _m: bool, a: W) -> W {
         a
     }
     #[inline(always)]
-    fn i_compress(self, _m: bool, a: W) -> W {
+    fn compress_plan(self, _m: bool) -> W {
+        W(0)
+    }
+    #[inline(always)]
+    fn f_compress_by(self, _plan: W, a: f32) -> f32 {
+        a
+    }
+    #[inline(always)]
+    fn i_compress_by(self, _plan: W, a: W) -> W {
         a
     }
     #[inline(always)]

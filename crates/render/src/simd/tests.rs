@@ -97,13 +97,17 @@ fn compare<S: Simd>(s: S) {
         assert!(out[n..].iter().all(|&o| o == 7.0), "f_store wrote past n");
         assert_eq!(s.m_bits(s.m_first(n / 2)), (1 << (n / 2)) - 1);
         // Compress keeps the set lanes' values in order.
-        let c = fl(s.f_compress(m, a));
         let ci = il(s.i_compress(m, x));
+        // And by a plan, the same.
+        let plan = s.compress_plan(m);
+        let cp = fl(s.f_compress_by(plan, a));
+        let cip = il(s.i_compress_by(plan, x));
         let mut j = 0;
         for l in 0..n {
             if bits >> l & 1 == 1 {
-                assert_eq!(c[j].to_bits(), fa[l].to_bits(), "compress");
-                assert_eq!(ci[j], ia[l]);
+                assert_eq!(ci[j], ia[l], "compress");
+                assert_eq!(cp[j].to_bits(), fa[l].to_bits(), "compress by plan");
+                assert_eq!(cip[j], ia[l], "compress by plan");
                 j += 1;
             }
         }

@@ -374,14 +374,29 @@ impl Simd for Avx512 {
         unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), a.0) }
     }
     #[inline(always)]
-    fn f_compress(self, m: M16, a: F16) -> F16 {
-        // SAFETY: AVX-512F, no memory access.
-        F16(unsafe { _mm512_maskz_compress_ps(m.0, a.0) })
-    }
-    #[inline(always)]
     fn i_compress(self, m: M16, a: I16) -> I16 {
         // SAFETY: AVX-512F, no memory access.
         I16(unsafe { _mm512_maskz_compress_epi32(m.0, a.0) })
+    }
+    #[inline(always)]
+    fn compress_plan(self, m: M16) -> I16 {
+        // The lane numbers compressed: one compress for any number of vectors, each then a permute (on Zen 5
+        // four compresses cost about twice this plan and four permutes, 2026-12-24).
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe {
+            let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+            _mm512_maskz_compress_epi32(m.0, iota)
+        })
+    }
+    #[inline(always)]
+    fn f_compress_by(self, plan: I16, a: F16) -> F16 {
+        // SAFETY: AVX-512F, no memory access; the permute uses the low four bits of each index.
+        F16(unsafe { _mm512_permutexvar_ps(plan.0, a.0) })
+    }
+    #[inline(always)]
+    fn i_compress_by(self, plan: I16, a: I16) -> I16 {
+        // SAFETY: AVX-512F, no memory access.
+        I16(unsafe { _mm512_permutexvar_epi32(plan.0, a.0) })
     }
     #[inline(always)]
     fn load_u16(self, t: &[u16], at: usize) -> I16 {
@@ -856,14 +871,23 @@ impl Simd for Avx2 {
         unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), a.0) }
     }
     #[inline(always)]
-    fn f_compress(self, m: M8, a: F8) -> F8 {
-        // SAFETY: AVX2 and BMI2 (the token), no memory access.
-        F8(unsafe { _mm256_permutevar8x32_ps(a.0, compress_indices(self, self.m_bits(m))) })
-    }
-    #[inline(always)]
     fn i_compress(self, m: M8, a: I8) -> I8 {
         // SAFETY: AVX2 and BMI2, no memory access.
         I8(unsafe { _mm256_permutevar8x32_epi32(a.0, compress_indices(self, self.m_bits(m))) })
+    }
+    #[inline(always)]
+    fn compress_plan(self, m: M8) -> I8 {
+        I8(compress_indices(self, self.m_bits(m)))
+    }
+    #[inline(always)]
+    fn f_compress_by(self, plan: I8, a: F8) -> F8 {
+        // SAFETY: AVX2, no memory access.
+        F8(unsafe { _mm256_permutevar8x32_ps(a.0, plan.0) })
+    }
+    #[inline(always)]
+    fn i_compress_by(self, plan: I8, a: I8) -> I8 {
+        // SAFETY: AVX2, no memory access.
+        I8(unsafe { _mm256_permutevar8x32_epi32(a.0, plan.0) })
     }
     #[inline(always)]
     fn load_u16(self, t: &[u16], at: usize) -> I8 {
