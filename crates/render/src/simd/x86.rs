@@ -67,9 +67,9 @@ impl Avx512 {
     /// The sixteen lanes of `i` as unsigned numbers, two per 64-bit extract.
     ///
     /// The sixteen-lane gathers are built from these and plain loads, as the AVX2 ones are, except
-    /// `gather_u16x4`. On AMD Zen 5 (2026-12-24, a C loop of independent gathers from a 64 KiB table) a
-    /// hardware gather of sixteen 32-bit values took 4.5 ns against 3.0 ns for sixteen loads and inserts, and
-    /// in the render core the loads gave 7–8% fewer cycles per frame (chest CT, ct-bone, 512², step 0.5); the
+    /// `gather_u16x4`. On AMD Zen 5 (2026-12-24) the loads gave 7–8% fewer cycles per frame in the render core
+    /// (chest CT, ct-bone, 512², step 0.5; each gather tried both ways), although in a C loop of independent
+    /// gathers the two were close (sixteen 32-bit values: 3.3 ns by `vpgatherdd`, 3.1–3.8 ns by loads); the
     /// four-`u16` reads of `gather_u16x4` were slower as loads than as two 64-bit gathers, and stay gathers.
     #[inline(always)]
     fn lanes_u32(self, i: __m512i) -> [u32; 16] {
