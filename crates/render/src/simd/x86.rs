@@ -179,6 +179,31 @@ macro_rules! ops {
     )*};
 }
 
+/// `$set(g(0), g(1), …, g(15))`: a vector of sixteen lanes from a lane function (a macro, not a loop over a
+/// closure: the lanes become one `setr`).
+macro_rules! setr16 {
+    ($set:ident, $g:ident) => {
+        $set(
+            $g(0),
+            $g(1),
+            $g(2),
+            $g(3),
+            $g(4),
+            $g(5),
+            $g(6),
+            $g(7),
+            $g(8),
+            $g(9),
+            $g(10),
+            $g(11),
+            $g(12),
+            $g(13),
+            $g(14),
+            $g(15),
+        )
+    };
+}
+
 // ---- AVX-512 ----------------------------------------------------------------------------------------------
 
 /// Sixteen `f32` lanes.
@@ -507,24 +532,7 @@ impl Simd for Avx512 {
         F16(unsafe {
             let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1)));
             let g = |l: usize| *t.get_unchecked(at[l] as usize);
-            let v = _mm512_setr_ps(
-                g(0),
-                g(1),
-                g(2),
-                g(3),
-                g(4),
-                g(5),
-                g(6),
-                g(7),
-                g(8),
-                g(9),
-                g(10),
-                g(11),
-                g(12),
-                g(13),
-                g(14),
-                g(15),
-            );
+            let v = setr16!(_mm512_setr_ps, g);
             _mm512_maskz_mov_ps(m.0, v)
         })
     }
@@ -535,24 +543,7 @@ impl Simd for Avx512 {
         I16(unsafe {
             let at = self.lanes_u32(_mm512_min_epu32(i.0, _mm512_set1_epi32(t.len() as i32 - 1)));
             let g = |l: usize| *t.get_unchecked(at[l] as usize) as i32;
-            let v = _mm512_setr_epi32(
-                g(0),
-                g(1),
-                g(2),
-                g(3),
-                g(4),
-                g(5),
-                g(6),
-                g(7),
-                g(8),
-                g(9),
-                g(10),
-                g(11),
-                g(12),
-                g(13),
-                g(14),
-                g(15),
-            );
+            let v = setr16!(_mm512_setr_epi32, g);
             _mm512_maskz_mov_epi32(m.0, v)
         })
     }
@@ -572,24 +563,7 @@ impl Simd for Avx512 {
                     .cast::<i32>()
                     .read_unaligned()
             };
-            let v = _mm512_setr_epi32(
-                g(0),
-                g(1),
-                g(2),
-                g(3),
-                g(4),
-                g(5),
-                g(6),
-                g(7),
-                g(8),
-                g(9),
-                g(10),
-                g(11),
-                g(12),
-                g(13),
-                g(14),
-                g(15),
-            );
+            let v = setr16!(_mm512_setr_epi32, g);
             _mm512_maskz_mov_epi32(m.0, v)
         })
     }
