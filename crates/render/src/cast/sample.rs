@@ -101,24 +101,16 @@ pub(crate) fn corners<S: Simd>(
     // (Signed comparisons: active lanes' coordinates are not negative.)
     let inner = s.i_lt(l[0], edge) & s.i_lt(l[1], edge) & s.i_lt(l[2], edge);
     let o = w.origin;
-    if s.m_bits(m & !inner) == 0 {
-        // Every cell inside the brick: the corners lie at constant strides, x neighbours paired in one read.
-        let (v0, v1) = split(s, s.gather_u16x2(data, o, rel, m));
-        let (v2, v3) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(32), m));
-        let (v4, v5) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(1024), m));
-        let (v6, v7) = split(s, s.gather_u16x2(data, o, rel + s.i_splat(1056), m));
-        return [v0, v1, v2, v3, v4, v5, v6, v7];
-    }
-    // Some cell at the brick's far faces: its +1 neighbours lie in the next brick (or, at the volume's end,
-    // are the cell's own voxels).
+    // The +1 neighbours of cells at the brick's far faces lie in the next brick (or, at the volume's end, are
+    // the cell's own voxels).
     let dx = s.i_select(s.i_eq(l[0], edge), s.i_splat(w.step31[0]), s.i_splat(1));
     let dy = s.i_select(s.i_eq(l[1], edge), s.i_splat(w.step31[1]), s.i_splat(32));
     let dz = s.i_select(s.i_eq(l[2], edge), s.i_splat(w.step31[2]), s.i_splat(1024));
-    if tables.pairs_fit {
-        // Still x neighbours paired, from the four (y, z) corners wherever they lie: exact for the lanes off
-        // the x face. Lanes on it (a cell at x 31: some lane of most vectors of sixteen, where a lane anywhere
-        // on a far face took every lane down the path below) read their x + 1 corners on their own. A pair
-        // read starting at a brick's last voxel ends at most at the next brick's first (`pairs_fit`).
+    if tables.pairs_fit || s.m_bits(m & !inner) == 0 {
+        // x neighbours paired in one read, from the four (y, z) corners wherever they lie: exact for the lanes
+        // off the x face. Lanes on it (a cell at x 31: some lane of most vectors of sixteen) read their x + 1
+        // corners on their own. A pair read starting at a brick's last voxel ends at most at the next brick's
+        // first (`pairs_fit`); with every cell inside the brick, none starts there.
         let (v0, v1) = split(s, s.gather_u16x2(data, o, rel, m));
         let (v2, v3) = split(s, s.gather_u16x2(data, o, rel + dy, m));
         let (v4, v5) = split(s, s.gather_u16x2(data, o, rel + dz, m));
@@ -146,8 +138,8 @@ pub(crate) fn corners<S: Simd>(
             s.i_select(xf, x1[3], v7),
         ];
     }
-    // The storage's last brick: every corner read on its own (a pair starting at its last voxel would run
-    // past the storage's end, and the gather's clamp would shift it).
+    // The storage's last brick, with a cell on a far face: every corner read on its own (a pair starting at its
+    // last voxel would run past the storage's end, and the gather's clamp would shift it).
     [
         gather_u16(s, data, o, rel, m),
         gather_u16(s, data, o, rel + dx, m),
