@@ -120,12 +120,11 @@ pub(crate) fn corners<S: Simd>(
             return [v0, v1, v2, v3, v4, v5, v6, v7];
         }
         let r = rel + dx;
-        let low = s.i_splat(0xffff);
         let x1 = [
-            s.gather_u16x2(data, o, r, xf) & low,
-            s.gather_u16x2(data, o, r + dy, xf) & low,
-            s.gather_u16x2(data, o, r + dz, xf) & low,
-            s.gather_u16x2(data, o, r + dy + dz, xf) & low,
+            split(s, s.gather_u16x2(data, o, r, xf)).0,
+            split(s, s.gather_u16x2(data, o, r + dy, xf)).0,
+            split(s, s.gather_u16x2(data, o, r + dz, xf)).0,
+            split(s, s.gather_u16x2(data, o, r + dy + dz, xf)).0,
         ];
         return [
             v0,
