@@ -846,8 +846,7 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn i_compress(self, m: M8, a: I8) -> I8 {
-        // SAFETY: AVX2 and BMI2, no memory access.
-        I8(unsafe { _mm256_permutevar8x32_epi32(a.0, compress_indices(self, self.m_bits(m))) })
+        self.i_compress_by(self.compress_plan(m), a)
     }
     #[inline(always)]
     fn compress_plan(self, m: M8) -> I8 {
