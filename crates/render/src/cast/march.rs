@@ -532,9 +532,12 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
         s.i_load(&st.dlo[2]),
     ];
     let mut live = s.m_from_bits(st.live);
-    // Lanes whose ray has left and waits to be handed back; handed back when this many lanes wait.
+    // Lanes whose ray has left and waits to be handed back; handed back when this many lanes wait: half the
+    // lanes. (A quarter, as before 2026-12-24, handed over twice as often; on the chest CT, Zen 5, half took
+    // 10-13% fewer march cycles at step 5, 5% at step 1, 2-3% at step 0.5, in AVX-512 and AVX2 alike; three
+    // quarters was no better.)
     let mut pending = 0u32;
-    let batch = (S::LANES / 4).max(1);
+    let batch = (S::LANES / 2).max(1);
     let mut ray_key = s.i_shl::<CELL_BITS>(id);
     // Per lane, the brick-local cell of the sample its ray stopped at when it left (lanes in `pending`).
     let zero = s.i_splat(0);
