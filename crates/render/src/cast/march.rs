@@ -281,6 +281,9 @@ pub(crate) struct RayLanes {
     live: u32,
     /// Next entry of the pass's queue of rays.
     next: usize,
+    /// Every ray of the pass has the same step (a parallel projection): `dhi`/`dlo` hold it in every lane,
+    /// set by [`RayLanes::begin`], and [`refill`] leaves them.
+    uniform: bool,
 }
 
 impl RayLanes {
@@ -296,18 +299,27 @@ impl RayLanes {
             bound: [0.0; 16],
             live: 0,
             next: 0,
+            uniform: false,
         }
     }
 
-    /// Starts a brick pass: no lanes, the queue from its start.
-    pub fn begin(&mut self) {
+    /// Starts a brick pass: no lanes, the queue from its start; `uniform` is the step of every ray of the
+    /// queue when they share one.
+    pub fn begin(&mut self, uniform: Option<[i64; 3]>) {
         self.live = 0;
         self.next = 0;
+        self.uniform = uniform.is_some();
+        if let Some(d) = uniform {
+            for a in 0..3 {
+                self.dhi[a] = [(d[a] >> 32) as i32; 16];
+                self.dlo[a] = [d[a] as u32 as i32; 16];
+            }
+        }
     }
 }
 
-/// Where `ray` at sample `at` goes next for the pass over the brick at `base`: `Some(at)` when that sample lies
-/// in the brick (after jumping through transparent bricks, when skipping them); `None` when the ray ends first
+/// Where `ray` at sample `at` goes next for the pass over the brick at `base`: `Some((at, position))` when that
+/// sample lies in the brick (after jumping through transparent bricks, when skipping them); `None` when the ray ends first
 /// or lies in another brick that may be visible (its turn comes with that brick), with `ray` moved there.
 #[inline(always)]
 fn enter<const SKIP: u8>(
@@ -317,14 +329,15 @@ fn enter<const SKIP: u8>(
     base: [i32; 3],
     ray: &mut Ray,
     c: &mut Counters,
-) -> Option<u32> {
+) -> Option<(u32, [i64; 3])> {
     // Read in place (a copy of the setup would be stored and loaded again per ray).
     let r = &ray.setup;
     let ended = loop {
         if at >= r.k_end {
             break true;
         }
-        let cell = cell_of(k.position(r, at));
+        let p = k.position(r, at);
+        let cell = cell_of(p);
         let local = [0, 1, 2].map(|i| cell[i] - base[i]);
         if (local[0] | local[1] | local[2]) as u32 >= BRICK as u32 {
             if SKIP >= SKIP_BRICKS {
@@ -350,7 +363,7 @@ fn enter<const SKIP: u8>(
             // (Jumping this brick's level-0 and level-1 nodes that cannot change the ray, at entry, was
             // tried: a third of the steps on the chest CT, but the scalar jumps cost more than the steps.)
         }
-        return Some(at);
+        return Some((at, p));
     };
     ray.stop_at(at, ended);
     None
@@ -447,13 +460,12 @@ fn refill<const SKIP: u8>(
         if ray.finished() {
             continue;
         }
-        let Some(at) = enter::<SKIP>(k, class, ray.k, base, ray, c) else {
+        let Some((at, p)) = enter::<SKIP>(k, class, ray.k, base, ray, c) else {
             continue;
         };
         let r = &ray.setup;
         c.march_calls += 1;
         let l = (!st.live).trailing_zeros() as usize;
-        let p = k.position(r, at);
         st.id[l] = id;
         st.at[l] = at as i32;
         // (The march compares sample indices as signed numbers.)
@@ -465,8 +477,19 @@ fn refill<const SKIP: u8>(
         for a in 0..3 {
             st.hi[a][l] = (p[a] >> 32) as i32;
             st.lo[a][l] = p[a] as u32 as i32;
-            st.dhi[a][l] = (r.d_fix[a] >> 32) as i32;
-            st.dlo[a][l] = r.d_fix[a] as u32 as i32;
+        }
+        debug_assert!(
+            !st.uniform
+                || (0..3).all(|a| {
+                    (st.dhi[a][l], st.dlo[a][l])
+                        == ((r.d_fix[a] >> 32) as i32, r.d_fix[a] as u32 as i32)
+                })
+        );
+        if !st.uniform {
+            for a in 0..3 {
+                st.dhi[a][l] = (r.d_fix[a] >> 32) as i32;
+                st.dlo[a][l] = r.d_fix[a] as u32 as i32;
+            }
         }
         st.live |= 1 << l;
     }

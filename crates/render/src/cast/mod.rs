@@ -406,6 +406,13 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     }
     // (The padding: a vector load at the last pixel stays in bounds.)
     sc.live.resize(sc.slot.len() + S::LANES, NO_RAY);
+    // The step every ray of the tile takes, when they share one (a parallel projection): the march's lanes then
+    // keep it rather than take each ray's.
+    let uniform = sc
+        .rays
+        .first()
+        .map(|r| r.setup.d_fix)
+        .filter(|d| sc.rays.iter().all(|r| r.setup.d_fix == *d));
     let c = &mut sc.counters;
     c.rays += sc.slot.len() as u64;
     c.rays_traced += unfinished as u64;
@@ -490,7 +497,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             }) && (live == NO_RAY || live == id)
         })));
         sc.queue.truncate(n);
-        sc.lanes.begin();
+        sc.lanes.begin(uniform);
         loop {
             let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
             let (rays, queue, st) = (&mut sc.rays[..], &sc.queue[..], &mut sc.lanes);
