@@ -37,11 +37,14 @@ pub struct AccelBytes {
     pub classification: u64,
     /// Cell invisibility cache (allocated only for bricks visible under the current TF) and its slot table.
     pub cic: u64,
+    /// The map of blocks of 2³ bricks none of which is visible (one bit per block; the ray loop jumps them
+    /// whole).
+    pub brick_blocks: u64,
 }
 
 impl AccelBytes {
     /// Sum of all parts.
     pub fn total(&self) -> u64 {
-        self.qbh + self.minmax_octree + self.classification + self.cic
+        self.qbh + self.minmax_octree + self.classification + self.cic + self.brick_blocks
     }
 }

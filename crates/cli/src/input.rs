@@ -308,11 +308,12 @@ pub(crate) fn print_info(o: &brickcast_report::Info) {
     let a = &o.accel;
     outln!("acceleration    {} bytes = {:.2}% of the bricked volume (every brick visible, the worst case)", o.accel_bytes, o.accel_percent);
     outln!(
-        "                QBH {}, min-max octree {}, classification {}, CIC {}",
+        "                QBH {}, min-max octree {}, classification {}, CIC {}, transparent blocks {}",
         a.qbh,
         a.minmax_octree,
         a.classification,
-        a.cic
+        a.cic,
+        a.brick_blocks
     );
     outln!("pre-processing  {:.3} s", o.preprocess_s);
 }

@@ -131,6 +131,10 @@ pub(crate) struct Kernel<'a> {
     pub iso: Option<&'a crate::iso::IsoSurface>,
     /// The label volume's look, when the frame shows labels.
     pub labels: Option<&'a crate::labels::LabelLook<'a>>,
+    /// The blocks of bricks rays may jump whole: only in frames where a brick's transparency is the
+    /// classification's alone (no projection, whose bricks may also be settled per ray, and no labels, which
+    /// may hide bricks).
+    pub blocks: Option<&'a crate::prepare::BlockMap>,
 }
 
 #[cfg(test)]
@@ -156,6 +160,7 @@ impl<'a> Kernel<'a> {
             clip: None,
             iso: None,
             labels: None,
+            blocks: None,
         }
     }
 }

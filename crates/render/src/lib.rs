@@ -358,6 +358,10 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
                 .map(|c| c.class.bytes())
                 .unwrap_or((self.stats.brick_count() * 66) as u64),
             cic: c.as_ref().map(|c| c.cic.bytes()).unwrap_or(0),
+            brick_blocks: c.as_ref().map_or_else(
+                || prepare::BlockMap::bytes_for(self.volume.bricks().brick_counts()),
+                |c| c.blocks.bytes(),
+            ),
         }
     }
 
@@ -529,6 +533,7 @@ impl<V: Deref<Target = Volume>> Renderer<V> {
             clip: clipper.as_ref(),
             iso: isosurface.as_ref(),
             labels,
+            blocks: (projector.is_none() && labels.is_none()).then_some(&classified.blocks),
         };
         let mut counters = Counters::default();
         // Vector gathers need every brick's neighbourhood within i32 offsets (slices up to about 8192 × 8192

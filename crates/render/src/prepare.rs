@@ -25,6 +25,66 @@ pub(crate) struct Classified {
     pub visibility: OpacityTable,
     pub class: Classification,
     pub cic: Cic,
+    /// Which blocks of 2³ bricks hold no brick that may be visible.
+    pub blocks: BlockMap,
+}
+
+/// Per block of 2 × 2 × 2 bricks (a box of 64³ cells aligned at multiples of 64), whether every brick in it is
+/// transparent: a ray whose sample lies in such a block jumps out of the whole block at once (one jump where
+/// brick by brick would take up to three), landing on the same first sample of a brick that may be visible.
+///
+/// # Invariants
+/// Bit `b` of `bits` is set iff no brick of block `b` (blocks numbered x fastest, `counts` per axis) is
+/// visible by the classification it was built from.
+pub(crate) struct BlockMap {
+    counts: [usize; 3],
+    bits: Vec<u64>,
+}
+
+/// Cells per block edge, as a shift: two bricks.
+pub(crate) const BLOCK_SHIFT: u32 = brickcast_volume::BRICK_SHIFT as u32 + 1;
+
+impl BlockMap {
+    /// The blocks of a volume of `bricks` bricks per axis, classified by `class`.
+    pub fn new(class: &Classification, bricks: [usize; 3]) -> Self {
+        let counts = bricks.map(|n| n.div_ceil(2));
+        let n = counts[0] * counts[1] * counts[2];
+        // Every block transparent until one of its bricks is not.
+        let mut bits = vec![u64::MAX; n.div_ceil(64)];
+        for z in 0..bricks[2] {
+            for y in 0..bricks[1] {
+                for x in 0..bricks[0] {
+                    if class.brick_visible((z * bricks[1] + y) * bricks[0] + x) {
+                        let b = ((z / 2) * counts[1] + y / 2) * counts[0] + x / 2;
+                        bits[b / 64] &= !(1 << (b % 64));
+                    }
+                }
+            }
+        }
+        Self { counts, bits }
+    }
+
+    /// True when the block holding `cell` (inside the volume) has no brick that may be visible.
+    #[inline(always)]
+    pub fn transparent(&self, cell: [i32; 3]) -> bool {
+        let c = cell.map(|v| (v as u32 >> BLOCK_SHIFT) as usize);
+        debug_assert!((0..3).all(|a| c[a] < self.counts[a]));
+        let b = (c[2] * self.counts[1] + c[1]) * self.counts[0] + c[0];
+        self.bits
+            .get(b / 64)
+            .is_some_and(|w| w >> (b % 64) & 1 == 1)
+    }
+
+    /// Bytes of the map.
+    pub fn bytes(&self) -> u64 {
+        (self.bits.len() * 8) as u64
+    }
+
+    /// Bytes of the map of a volume of `bricks` bricks per axis.
+    pub fn bytes_for(bricks: [usize; 3]) -> u64 {
+        let n: usize = bricks.iter().map(|n| n.div_ceil(2)).product();
+        (n.div_ceil(64) * 8) as u64
+    }
 }
 
 impl Classified {
@@ -97,6 +157,7 @@ impl Prepared {
         let visible_bricks = (0..stats.brick_count())
             .filter(|&b| class.brick_visible(b))
             .count();
+        let blocks = BlockMap::new(&class, volume.bricks().brick_counts());
         let c = Arc::new(Classified {
             units: tf.units,
             opacity: tf.opacity.clone(),
@@ -104,6 +165,7 @@ impl Prepared {
             visibility,
             class,
             cic,
+            blocks,
         });
         *slot = Some(c.clone());
         let report = ClassifyReport {
@@ -153,5 +215,59 @@ impl Prepared {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use brickcast_testing::volume_from_fn;
+
+    /// Every cell's block is transparent exactly when no brick of its 2³ block is visible, on a volume whose
+    /// brick counts are odd (partial blocks at the far faces) with visible data in two separate spots.
+    #[test]
+    fn block_map_marks_blocks_without_visible_bricks() {
+        let dims = [150, 100, 70];
+        let v = volume_from_fn(dims, |x, y, z| {
+            if (x - 20.0).abs() < 5.0 && (y - 80.0).abs() < 5.0 && z < 10.0 || x > 140.0 && z > 60.0
+            {
+                2000.0
+            } else {
+                100.0
+            }
+        });
+        let stats = BrickStats::build(v.bricks());
+        let (lo, hi) = stats.stored_range();
+        let alpha: Vec<f32> = (lo..=hi)
+            .map(|s| if s >= 1000 { 0.5 } else { 0.0 })
+            .collect();
+        let table = OpacityTable::new(lo, &alpha, |_| 0);
+        let class = Classification::new(&stats, &table, ClassifyMode::Post);
+        let counts = v.bricks().brick_counts();
+        let map = BlockMap::new(&class, counts);
+        assert_eq!(map.bytes(), BlockMap::bytes_for(counts));
+        let mut seen = [0usize; 2];
+        for z in (0..dims[2] as i32).step_by(7) {
+            for y in (0..dims[1] as i32).step_by(5) {
+                for x in (0..dims[0] as i32).step_by(3) {
+                    let block = [x, y, z].map(|c| (c >> BLOCK_SHIFT) as usize);
+                    let mut any = false;
+                    for b in 0..counts[0] * counts[1] * counts[2] {
+                        let bc = [
+                            b % counts[0],
+                            b / counts[0] % counts[1],
+                            b / (counts[0] * counts[1]),
+                        ];
+                        if bc.iter().zip(&block).all(|(c, k)| c / 2 == *k) {
+                            any |= class.brick_visible(b);
+                        }
+                    }
+                    assert_eq!(map.transparent([x, y, z]), !any, "cell {x} {y} {z}");
+                    seen[any as usize] += 1;
+                }
+            }
+        }
+        // Both kinds occur.
+        assert!(seen[0] > 0 && seen[1] > 0, "{seen:?}");
     }
 }

@@ -343,7 +343,12 @@ fn enter<const SKIP: u8>(
             if SKIP >= SKIP_BRICKS {
                 let b = k.bricks.brick_of(cell);
                 if !class.brick_visible(b) || k.settled(b, &ray.proj) || k.labels_hide(b) {
-                    c.skipped_brick += jump(k, r, &mut at, cell, BRICK_SHIFT as u32);
+                    // Out of the brick, or of its whole block of bricks when none of them is visible.
+                    let shift = match k.blocks {
+                        Some(m) if m.transparent(cell) => crate::prepare::BLOCK_SHIFT,
+                        _ => BRICK_SHIFT as u32,
+                    };
+                    c.skipped_brick += jump(k, r, &mut at, cell, shift);
                     c.jumps[0] += 1;
                     continue;
                 }
