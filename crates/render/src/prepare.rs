@@ -47,10 +47,9 @@ pub(crate) const BLOCK_SHIFT: u32 = brickcast_volume::BRICK_SHIFT as u32 + 1;
 impl BlockMap {
     /// The blocks of a volume of `bricks` bricks per axis, classified by `class`.
     pub fn new(class: &Classification, bricks: [usize; 3]) -> Self {
-        let counts = bricks.map(|n| n.div_ceil(2));
-        let n = counts[0] * counts[1] * counts[2];
+        let (counts, words) = Self::size(bricks);
         // Every block transparent until one of its bricks is not.
-        let mut bits = vec![u64::MAX; n.div_ceil(64)];
+        let mut bits = vec![u64::MAX; words];
         for z in 0..bricks[2] {
             for y in 0..bricks[1] {
                 for x in 0..bricks[0] {
@@ -82,8 +81,13 @@ impl BlockMap {
 
     /// Bytes of the map of a volume of `bricks` bricks per axis.
     pub fn bytes_for(bricks: [usize; 3]) -> u64 {
-        let n: usize = bricks.iter().map(|n| n.div_ceil(2)).product();
-        (n.div_ceil(64) * 8) as u64
+        (Self::size(bricks).1 * 8) as u64
+    }
+
+    /// Blocks per axis and 64-bit words of the map of a volume of `bricks` bricks per axis.
+    fn size(bricks: [usize; 3]) -> ([usize; 3], usize) {
+        let counts = bricks.map(|n| n.div_ceil(2));
+        (counts, (counts[0] * counts[1] * counts[2]).div_ceil(64))
     }
 }
 
