@@ -129,6 +129,13 @@ impl<'a> BrickAccess<'a> {
         (b[2] * n[1] + b[1]) * n[0] + b[0]
     }
 
+    /// Storage index of brick `b`'s first voxel (its local `(0, 0, 0)`).
+    #[inline]
+    pub fn brick_origin(&self, b: usize) -> usize {
+        let base = self.vol.brick_coords(b).map(|c| c * BRICK);
+        self.addr.x[base[0] + 1] + self.addr.y[base[1] + 1] + self.addr.z[base[2] + 1]
+    }
+
     /// The window of brick `b`, or `None` when its neighbourhood lies too far apart in storage for `i32`
     /// offsets (bricks per slice beyond about 32 000; the caller then reads through [`BrickAccess::index`]).
     pub fn window(&self, b: usize) -> Option<BrickWindow> {
@@ -152,9 +159,8 @@ impl<'a> BrickAccess<'a> {
         if span(&ox) + span(&oy) + span(&oz) > i32::MAX as u64 {
             return None;
         }
-        let origin = self.addr.x[base[0] + 1] + self.addr.y[base[1] + 1] + self.addr.z[base[2] + 1];
         Some(BrickWindow {
-            origin,
+            origin: self.brick_origin(b),
             step31: [ox[33] - ox[32], oy[33] - oy[32], oz[33] - oz[32]],
             ox,
             oy,

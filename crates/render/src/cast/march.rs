@@ -26,6 +26,10 @@ pub(crate) const SKIP_ALL: u8 = 3;
 
 /// Samples a chunk holds before stages 2–4 must run.
 pub(crate) const CHUNK: usize = 8192;
+/// Block slices (four cache lines each) of the next pass's brick asked for at each hand-over
+/// ([`super::ahead`]). On the chest CT, Zen 5, at step 5: two left a third of classify's gain, four and six
+/// gained the same (2026-12-24).
+const AHEAD_SLICES: u32 = 4;
 
 /// A chunk of samples of a brick pass, as columns (one vector load per field and batch). Stage 1 fills the
 /// ray, cell and weights; stage 2 keeps the visible ones (compacting in place) with their value and opacity;
@@ -621,6 +625,7 @@ pub(crate) fn march_rays<S: Simd, const SKIP: u8>(
                 s.i_store(dlo[a], &mut st.dlo[a]);
             }
             hand_back::<SKIP>(k, class, rays, st, pending, direct, base, c);
+            bp.ahead.issue(k.bricks.storage(), AHEAD_SLICES);
             pending = 0;
             refill::<SKIP>(k, class, rays, queue, st, S::LANES, base, c);
             id = s.i_load(&st.id);

@@ -14,6 +14,7 @@
 //! ray's samples depend on one another. The code is generic over the backend [`Simd`]; [`render`] picks one
 //! per frame ([`Isa`]).
 
+mod ahead;
 mod classify;
 mod gcache;
 mod integrate;
@@ -70,6 +71,8 @@ pub(crate) struct BrickPass<'a> {
     pub node_values: Option<Box<[u32; 512]>>,
     /// The neighbouring bricks a ray leaving this one stops in without a jump ([`march::open_neighbours`]).
     pub open: u32,
+    /// The voxels of the tile's next brick pass still to prefetch.
+    pub ahead: ahead::Ahead,
 }
 
 impl<'a> BrickPass<'a> {
@@ -417,19 +420,26 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     c.rays += sc.slot.len() as u64;
     c.rays_traced += unfinished as u64;
     c.skipped_projection += skipped_projection;
-    for &(b, brect) in &plan.bricks {
+    for (bi, &(b, brect)) in plan.bricks.iter().enumerate() {
         if unfinished == 0 {
             break;
         }
         if !brect.overlaps(&rect) {
             continue;
         }
+        // The next pass of this tile with voxels that may be visible, prefetched during this one.
+        let ahead = plan.bricks[bi + 1..]
+            .iter()
+            .filter(|(_, r)| r.overlaps(&rect))
+            .take(AHEAD_PASSES)
+            .map(|&(nb, _)| {
+                let nb = nb as usize;
+                ahead::Ahead::new(k.bricks.brick_origin(nb), &plan.class.brick_nodes(nb))
+            })
+            .find(ahead::Ahead::pending)
+            .unwrap_or_else(ahead::Ahead::none);
         let b = b as usize;
-        let bc = [
-            b % plan.brick_counts[0],
-            (b / plan.brick_counts[0]) % plan.brick_counts[1],
-            b / (plan.brick_counts[0] * plan.brick_counts[1]),
-        ];
+        let bc = k.bricks.volume().brick_coords(b);
         let window = k.bricks.window(b).expect("windows fit (checked per frame)");
         let nodes = plan.class.brick_nodes(b);
         let words = march::node_words(&nodes);
@@ -460,6 +470,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             cic,
             node_values,
             open: march::open_neighbours(k, plan.class, ctx.skip, bc, plan.brick_counts),
+            ahead,
         };
         sc.cache.begin_brick();
         if ctx.gc == GC_CELL {
@@ -540,6 +551,9 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
         }
     }
 }
+
+/// Passes looked ahead for the next one with voxels to prefetch ([`ahead`]).
+const AHEAD_PASSES: usize = 4;
 
 /// [`Scratch::slot`] of a pixel without a ray.
 const NO_RAY: u16 = u16::MAX;

@@ -259,6 +259,21 @@ pub(crate) fn prefetch_one(t: &[u16], o: usize, i: i32) {
     let _ = p;
 }
 
+/// A prefetch of the cache line holding `t[i]` into the second-level cache. A hint, as [`prefetch_one`]: it
+/// reads nothing the program observes and never faults.
+#[inline(always)]
+pub(crate) fn prefetch_l2(t: &[u16], i: usize) {
+    let p = t.as_ptr().wrapping_add(i);
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE (part of x86-64). A prefetch is a hint: it reads nothing the program observes and never
+    // faults, whatever the address (`p` is only computed, with wrapping arithmetic, never dereferenced).
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T1 }>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
 /// Code to run with a backend: the render core implements this for a tile and hands it to [`dispatch`].
 pub(crate) trait WithSimd {
     /// What it returns.
