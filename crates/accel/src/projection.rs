@@ -191,24 +191,61 @@ impl ZBuffer {
 pub trait Footprint: Sync {
     /// The pixels (clipped to the image) and nearest depth of the box at level `level` with lowest corner `lo`.
     fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32);
+    /// What [`Footprint::place_node`] needs of the brick with lowest corner `lo`: by default `lo` itself.
+    fn anchor(&self, lo: [f64; 3]) -> [f64; 3] {
+        lo
+    }
+    /// [`Footprint::place`] for node `n` of level `level` of the brick whose [`Footprint::anchor`] is `a`.
+    fn place_node(
+        &self,
+        level: usize,
+        a: [f64; 3],
+        n: usize,
+        width: usize,
+        height: usize,
+    ) -> (Rect, f32) {
+        let o = node_origin(level, n);
+        self.place(
+            level,
+            [a[0] + o[0] as f64, a[1] + o[1] as f64, a[2] + o[2] as f64],
+            width,
+            height,
+        )
+    }
 }
 
 /// Edges of the boxes [`Footprint::place`] is asked about, voxels: octree levels 0, 1, 2 and the brick.
 pub const NODE_EDGES: [f64; 4] = [16.0, 8.0, 4.0, BRICK as f64];
 
 /// The orthographic footprints: one template per box size, translated.
-#[derive(Clone, Copy, Debug)]
+///
+/// # Invariants
+/// `offsets[l][n]` is the screen offset (the linear part of `proj` applied) of node `n` of level `l` from
+/// its brick's lowest corner.
+#[derive(Clone, Debug)]
 pub struct Templates {
     proj: Projection,
     t: [Template; 4],
+    offsets: [Vec<[f64; 3]>; 3],
 }
 
 impl Templates {
     /// The templates of the parallel projection `proj`.
     pub fn new(proj: Projection) -> Self {
+        let m = proj.m;
+        // Levels 0, 1, 2 have 8, 64, 512 nodes.
+        let offsets = std::array::from_fn(|level| {
+            (0..8usize.pow(level as u32 + 1))
+                .map(|n| {
+                    let o = node_origin(level, n).map(|v| v as f64);
+                    [0, 1, 2].map(|r| m[r][0] * o[0] + m[r][1] * o[1] + m[r][2] * o[2])
+                })
+                .collect()
+        });
         Self {
             proj,
             t: NODE_EDGES.map(|e| proj.template(e)),
+            offsets,
         }
     }
 }
@@ -217,6 +254,26 @@ impl Footprint for Templates {
     #[inline]
     fn place(&self, level: usize, lo: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
         self.t[level].place(self.proj.apply(lo), width, height)
+    }
+    /// The brick's corner on screen.
+    #[inline]
+    fn anchor(&self, lo: [f64; 3]) -> [f64; 3] {
+        self.proj.apply(lo)
+    }
+    /// The node's corner on screen is the brick's plus the node's offset: three additions, not a
+    /// projection (the result differs from [`Footprint::place`]'s by rounding, far inside the templates'
+    /// margins [`EPS_PIXELS`] and [`EPS_DEPTH`]).
+    #[inline]
+    fn place_node(
+        &self,
+        level: usize,
+        a: [f64; 3],
+        n: usize,
+        width: usize,
+        height: usize,
+    ) -> (Rect, f32) {
+        let d = self.offsets[level][n];
+        self.t[level].place([a[0] + d[0], a[1] + d[1], a[2] + d[2]], width, height)
     }
 }
 
@@ -247,20 +304,12 @@ pub fn project(
             (b / brick_counts[0]) % brick_counts[1],
             b / (brick_counts[0] * brick_counts[1]),
         ];
-        let base = bc.map(|c| (c * BRICK) as f64);
-        let at = |level: usize, n: usize| {
-            let o = node_origin(level, n);
-            [
-                base[0] + o[0] as f64,
-                base[1] + o[1] as f64,
-                base[2] + o[2] as f64,
-            ]
-        };
+        let anchor = fp.anchor(bc.map(|c| (c * BRICK) as f64));
         for i0 in 0..8 {
             match class.level0(b, i0) {
                 NodeState::Transparent => {}
                 NodeState::Opaque => {
-                    let (r, d) = fp.place(0, at(0, i0), w, h);
+                    let (r, d) = fp.place_node(0, anchor, i0, w, h);
                     zbuf.splat(r, d);
                     stats.splats[0] += 1;
                 }
@@ -268,13 +317,13 @@ pub fn project(
                     for i1 in i0 * 8..i0 * 8 + 8 {
                         let byte = class.level1_byte(b, i1);
                         if byte == 0xff {
-                            let (r, d) = fp.place(1, at(1, i1), w, h);
+                            let (r, d) = fp.place_node(1, anchor, i1, w, h);
                             zbuf.splat(r, d);
                             stats.splats[1] += 1;
                         } else if byte != 0 {
                             for k in 0..8 {
                                 if byte >> k & 1 == 1 {
-                                    let (r, d) = fp.place(2, at(2, i1 * 8 + k), w, h);
+                                    let (r, d) = fp.place_node(2, anchor, i1 * 8 + k, w, h);
                                     zbuf.splat(r, d);
                                     stats.splats[2] += 1;
                                 }
