@@ -3,10 +3,11 @@
 
 use crate::{BrickStats, Classification, OpacityTable};
 use brickcast_volume::BRICK_VOXELS;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Words of CIC bits per brick (one bit per cell, 32³ cells).
-const WORDS: usize = BRICK_VOXELS / 32;
+/// Words of CIC bits per brick (one bit per cell, 32³ cells): cell `c` is bit `c & 63` of word `c >> 6`.
+/// (64-bit words: a brick pass copies a brick's bits with half the loads 32-bit words took.)
+const WORDS: usize = BRICK_VOXELS / 64;
 
 /// Per-brick invisibility bits, allocated only for bricks that the current classification calls visible.
 ///
@@ -15,7 +16,7 @@ const WORDS: usize = BRICK_VOXELS / 32;
 /// [`Cic::update`]. Bits are only ever set by [`Cic::mark`] (atomic OR) and cleared by `update`.
 #[derive(Debug, Default)]
 pub struct Cic {
-    bricks: Vec<Option<Box<[AtomicU32]>>>,
+    bricks: Vec<Option<Box<[AtomicU64]>>>,
 }
 
 impl Cic {
@@ -42,7 +43,7 @@ impl Cic {
                 continue;
             }
             match slot {
-                None => *slot = Some((0..WORDS).map(|_| AtomicU32::new(0)).collect()),
+                None => *slot = Some((0..WORDS).map(|_| AtomicU64::new(0)).collect()),
                 Some(bits) => {
                     let r = stats.brick_range(b);
                     if changed.is_none_or(|c| !c.invisible(r[0], r[1])) {
@@ -67,27 +68,27 @@ impl Cic {
     /// The bits of brick `b` (None when the brick is invisible under the current classification), for loops
     /// that test many cells of one brick.
     #[inline(always)]
-    pub fn brick_bits(&self, b: usize) -> Option<&[AtomicU32]> {
+    pub fn brick_bits(&self, b: usize) -> Option<&[AtomicU64]> {
         self.bricks[b].as_deref()
     }
 
     /// True when cell `cell` of a brick's bits (from [`Cic::brick_bits`]) is marked.
     #[inline(always)]
-    pub fn bit(bits: &[AtomicU32], cell: usize) -> bool {
-        (bits[cell >> 5].load(Ordering::Relaxed) >> (cell & 31)) & 1 != 0
+    pub fn bit(bits: &[AtomicU64], cell: usize) -> bool {
+        (bits[cell >> 6].load(Ordering::Relaxed) >> (cell & 63)) & 1 != 0
     }
 
     /// Marks cell `cell` of a brick's bits (from [`Cic::brick_bits`]) invisible.
     #[inline(always)]
-    pub fn set_bit(bits: &[AtomicU32], cell: usize) {
-        bits[cell >> 5].fetch_or(1 << (cell & 31), Ordering::Relaxed);
+    pub fn set_bit(bits: &[AtomicU64], cell: usize) {
+        bits[cell >> 6].fetch_or(1u64 << (cell & 63), Ordering::Relaxed);
     }
 
     /// True when cell `cell` (brick-local linear index, x fastest) of brick `b` is known invisible.
     #[inline(always)]
     pub fn is_invisible(&self, b: usize, cell: usize) -> bool {
         match &self.bricks[b] {
-            Some(bits) => (bits[cell >> 5].load(Ordering::Relaxed) >> (cell & 31)) & 1 != 0,
+            Some(bits) => (bits[cell >> 6].load(Ordering::Relaxed) >> (cell & 63)) & 1 != 0,
             None => false,
         }
     }
@@ -96,7 +97,7 @@ impl Cic {
     #[inline]
     pub fn mark(&self, b: usize, cell: usize) {
         if let Some(bits) = &self.bricks[b] {
-            bits[cell >> 5].fetch_or(1 << (cell & 31), Ordering::Relaxed);
+            bits[cell >> 6].fetch_or(1u64 << (cell & 63), Ordering::Relaxed);
         }
     }
 
@@ -115,8 +116,8 @@ impl Cic {
 
     /// Bytes: the bits of allocated bricks plus one slot pointer per brick.
     pub fn bytes(&self) -> u64 {
-        let slots = self.bricks.len() * std::mem::size_of::<Option<Box<[AtomicU32]>>>();
-        let bits = self.bricks.iter().flatten().count() * WORDS * 4;
+        let slots = self.bricks.len() * std::mem::size_of::<Option<Box<[AtomicU64]>>>();
+        let bits = self.bricks.iter().flatten().count() * WORDS * 8;
         (slots + bits) as u64
     }
 }

@@ -729,24 +729,27 @@ fn hand_back<const SKIP: u8>(
 /// The CIC of one brick for one pass: a snapshot of its bits (taken at the first test; bits other threads set
 /// later are simply not seen) that new marks go into, written back to the shared bits, one atomic OR per
 /// changed word, when the pass ends.
+///
+/// # Invariants
+/// The snapshot holds the shared 64-bit words as 32-bit halves (word `j` as `2j`, low half, and `2j + 1`): cell
+/// `c` is bit `c & 31` of snapshot word `c >> 5`. Bit `j` of `dirty` is set when shared word `j` has new marks.
 pub(crate) struct CicView<'a> {
-    pub shared: Option<&'a [std::sync::atomic::AtomicU32]>,
+    pub shared: Option<&'a [std::sync::atomic::AtomicU64]>,
     pub snapshot: Box<[u32; 1024]>,
-    /// Words of `snapshot` with new marks, one bit each.
-    dirty: [u32; 32],
+    dirty: [u32; 16],
     pub loaded: bool,
 }
 
 impl<'a> CicView<'a> {
     /// A pass over the brick whose shared bits are `shared`, with `snapshot` as room for its copy.
     pub fn new(
-        shared: Option<&'a [std::sync::atomic::AtomicU32]>,
+        shared: Option<&'a [std::sync::atomic::AtomicU64]>,
         snapshot: Box<[u32; 1024]>,
     ) -> Self {
         Self {
             shared,
             snapshot,
-            dirty: [0; 32],
+            dirty: [0; 16],
             loaded: false,
         }
     }
@@ -755,8 +758,10 @@ impl<'a> CicView<'a> {
     pub fn bits(&mut self) -> Option<&[u32]> {
         let shared = self.shared?;
         if !self.loaded {
-            for (d, w) in self.snapshot.iter_mut().zip(shared) {
-                *d = w.load(std::sync::atomic::Ordering::Relaxed);
+            for (d, w) in self.snapshot.chunks_exact_mut(2).zip(shared) {
+                let v = w.load(std::sync::atomic::Ordering::Relaxed);
+                d[0] = v as u32;
+                d[1] = (v >> 32) as u32;
             }
             self.loaded = true;
         }
@@ -766,9 +771,9 @@ impl<'a> CicView<'a> {
     #[inline(always)]
     pub fn mark(&mut self, cell: usize) {
         debug_assert!(self.loaded);
-        let w = cell >> 5;
-        self.snapshot[w] |= 1 << (cell & 31);
-        self.dirty[w >> 5] |= 1 << (w & 31);
+        self.snapshot[cell >> 5] |= 1 << (cell & 31);
+        let j = cell >> 6;
+        self.dirty[j >> 5] |= 1 << (j & 31);
     }
     /// Ends the pass: writes the new marks to the shared bits; returns how many bits were newly set there, and
     /// the snapshot's room for the next pass.
@@ -784,11 +789,11 @@ impl<'a> CicView<'a> {
         for (i, d) in self.dirty.iter_mut().enumerate() {
             let mut bits = std::mem::take(d);
             while bits != 0 {
-                let w = i * 32 + bits.trailing_zeros() as usize;
+                let j = i * 32 + bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let old =
-                    shared[w].fetch_or(self.snapshot[w], std::sync::atomic::Ordering::Relaxed);
-                set += (self.snapshot[w] & !old).count_ones() as u64;
+                let v = self.snapshot[2 * j] as u64 | (self.snapshot[2 * j + 1] as u64) << 32;
+                let old = shared[j].fetch_or(v, std::sync::atomic::Ordering::Relaxed);
+                set += (v & !old).count_ones() as u64;
             }
         }
         set
