@@ -315,11 +315,18 @@ impl RayLanes {
         self.uniform = uniform.is_some();
         if let Some(d) = uniform {
             for a in 0..3 {
-                self.dhi[a] = [(d[a] >> 32) as i32; 16];
-                self.dlo[a] = [d[a] as u32 as i32; 16];
+                let (h, l) = halves(d[a]);
+                self.dhi[a] = [h; 16];
+                self.dlo[a] = [l; 16];
             }
         }
     }
+}
+
+/// A fixed-point value as the lanes hold it: its high word, and its low word's bits as a signed word.
+#[inline(always)]
+fn halves(v: i64) -> (i32, i32) {
+    ((v >> 32) as i32, v as u32 as i32)
 }
 
 /// Where `ray` at sample `at` goes next for the pass over the brick at `base`: `Some((at, position))` when that
@@ -484,20 +491,14 @@ fn refill<const SKIP: u8>(
             st.bound[l] = p.lane_bound(&ray.proj);
         }
         for a in 0..3 {
-            st.hi[a][l] = (p[a] >> 32) as i32;
-            st.lo[a][l] = p[a] as u32 as i32;
+            (st.hi[a][l], st.lo[a][l]) = halves(p[a]);
         }
         debug_assert!(
-            !st.uniform
-                || (0..3).all(|a| {
-                    (st.dhi[a][l], st.dlo[a][l])
-                        == ((r.d_fix[a] >> 32) as i32, r.d_fix[a] as u32 as i32)
-                })
+            !st.uniform || (0..3).all(|a| (st.dhi[a][l], st.dlo[a][l]) == halves(r.d_fix[a]))
         );
         if !st.uniform {
             for a in 0..3 {
-                st.dhi[a][l] = (r.d_fix[a] >> 32) as i32;
-                st.dlo[a][l] = r.d_fix[a] as u32 as i32;
+                (st.dhi[a][l], st.dlo[a][l]) = halves(r.d_fix[a]);
             }
         }
         st.live |= 1 << l;
