@@ -27,8 +27,8 @@ pub(crate) const SKIP_ALL: u8 = 3;
 /// Samples a chunk holds before stages 2–4 must run.
 pub(crate) const CHUNK: usize = 8192;
 /// Block slices (four cache lines each) of the next pass's brick asked for at each hand-over
-/// ([`super::ahead`]). On the chest CT, Zen 5, at step 5: two left a third of classify's gain, four and six
-/// gained the same (2026-12-24).
+/// ([`super::ahead`]). On the chest CT, Zen 5, at step 5: two left a third of classify's gain, six was no
+/// better than four (2026-12-24).
 const AHEAD_SLICES: u32 = 4;
 
 /// A chunk of samples of a brick pass, as columns (one vector load per field and batch). Stage 1 fills the

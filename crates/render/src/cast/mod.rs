@@ -106,6 +106,8 @@ pub(crate) struct Scratch {
     /// The unfinished rays that may cross the brick of the current pass (indices into `rays`), padded by a
     /// vector.
     queue: Vec<i32>,
+    /// The frame's bricks whose pixel rectangles overlap the tile's, in visibility order.
+    tile_bricks: Vec<(u32, Rect)>,
     lanes: march::RayLanes,
     /// A row's rays being set up.
     setup: setup::SetupLanes,
@@ -126,6 +128,7 @@ impl Scratch {
             slot: Vec::new(),
             live: Vec::new(),
             queue: Vec::new(),
+            tile_bricks: Vec::new(),
             lanes: march::RayLanes::new(),
             setup: setup::SetupLanes::new(),
             samples: Samples::new(),
@@ -420,17 +423,16 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
     c.rays += sc.slot.len() as u64;
     c.rays_traced += unfinished as u64;
     c.skipped_projection += skipped_projection;
-    for (bi, &(b, brect)) in plan.bricks.iter().enumerate() {
+    let mut tile_bricks = std::mem::take(&mut sc.tile_bricks);
+    tile_bricks.clear();
+    tile_bricks.extend(plan.bricks.iter().filter(|(_, r)| r.overlaps(&rect)));
+    for (bi, &(b, brect)) in tile_bricks.iter().enumerate() {
         if unfinished == 0 {
             break;
         }
-        if !brect.overlaps(&rect) {
-            continue;
-        }
         // The next pass of this tile with voxels that may be visible, prefetched during this one.
-        let ahead = plan.bricks[bi + 1..]
+        let ahead = tile_bricks[bi + 1..]
             .iter()
-            .filter(|(_, r)| r.overlaps(&rect))
             .take(AHEAD_PASSES)
             .map(|&(nb, _)| {
                 let nb = nb as usize;
@@ -550,6 +552,7 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             }
         }
     }
+    sc.tile_bricks = tile_bricks;
 }
 
 /// Passes looked ahead for the next one with voxels to prefetch ([`ahead`]).
