@@ -31,8 +31,14 @@ impl Projection {
     /// Screen coordinates of voxel point `p`.
     #[inline]
     pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        let s = self.linear(p);
+        [0, 1, 2].map(|r| s[r] + self.c[r])
+    }
+    /// The linear part alone: the screen offset of voxel offset `p`.
+    #[inline]
+    pub fn linear(&self, p: [f64; 3]) -> [f64; 3] {
         let m = &self.m;
-        [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2] + self.c[r])
+        [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2])
     }
     /// The footprint of an axis-aligned box of edge `edge` voxels, relative to its lowest corner.
     pub fn template(&self, edge: f64) -> Template {
@@ -47,8 +53,7 @@ impl Projection {
                 ((c >> 1) & 1) as f64 * edge,
                 ((c >> 2) & 1) as f64 * edge,
             ];
-            let m = &self.m;
-            let s = [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2]);
+            let s = self.linear(p);
             t.u = [t.u[0].min(s[0]), t.u[1].max(s[0])];
             t.v = [t.v[0].min(s[1]), t.v[1].max(s[1])];
             t.depth = t.depth.min(s[2]);
@@ -232,14 +237,10 @@ pub struct Templates {
 impl Templates {
     /// The templates of the parallel projection `proj`.
     pub fn new(proj: Projection) -> Self {
-        let m = proj.m;
         // Levels 0, 1, 2 have 8, 64, 512 nodes.
         let offsets = std::array::from_fn(|level| {
             (0..8usize.pow(level as u32 + 1))
-                .map(|n| {
-                    let o = node_origin(level, n).map(|v| v as f64);
-                    [0, 1, 2].map(|r| m[r][0] * o[0] + m[r][1] * o[1] + m[r][2] * o[2])
-                })
+                .map(|n| proj.linear(node_origin(level, n).map(|v| v as f64)))
                 .collect()
         });
         Self {
