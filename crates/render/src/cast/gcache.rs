@@ -20,6 +20,11 @@ use crate::gradient::GradientFilter;
 use crate::simd::Simd;
 use brickcast_volume::BrickWindow;
 
+/// Words of a map of a brick's cells, a bit per cell.
+const CELL_WORDS: usize = 32 * 32;
+/// Maps of cells a fill's samples are marked in, in turn (see [`GradCache::fill`]).
+const CELL_MAPS: usize = 4;
+
 /// Grid points per axis: a brick's cells touch 33.
 pub(crate) const EDGE: usize = 33;
 /// Rows of grid points, `y + 33·z`.
@@ -69,7 +74,8 @@ pub(crate) struct GradCache {
     g: Vec<f32>,
     /// Per row, the grid points computed in this pass.
     done: Vec<u64>,
-    /// Cells the pending samples lie in: bit x of word `y + 32·z`.
+    /// Cells the pending samples lie in: bit x of word `y + 32·z`, in [`CELL_MAPS`] maps of [`CELL_WORDS`]
+    /// words filled in turn, then merged into the first.
     cells: Vec<u32>,
     /// Points to compute (packed `x | y << 8 | z << 16`) and their cache indices, padded by a vector.
     todo: Vec<i32>,
@@ -84,7 +90,7 @@ impl GradCache {
         Self {
             g: vec![0.0; 3 * (POINTS + crate::simd::MAX_LANES) + 8],
             done: vec![0; ROWS],
-            cells: vec![0; 32 * 32],
+            cells: vec![0; CELL_MAPS * CELL_WORDS],
             todo: vec![0; POINTS + crate::simd::MAX_LANES],
             todo_at: vec![0; POINTS + crate::simd::MAX_LANES],
             plan: Vec::with_capacity(ROWS),
@@ -110,12 +116,41 @@ impl GradCache {
         e: &Samples,
     ) -> Option<u64> {
         // The cells the samples lie in: one bit each; and which y and z they have at all.
+        // The cells the samples lie in: one bit each (word `y + 32·z` is the key's bits 5 ..= 14). Consecutive
+        // samples go to different maps: neighbouring rays' samples often lie in one row of cells, and setting
+        // bits of one word back to back would wait for each store in turn.
+        {
+            let (maps, rest) = self.cells.split_at_mut(2 * CELL_WORDS);
+            let (m0, m1) = maps.split_at_mut(CELL_WORDS);
+            let (m2, m3) = rest.split_at_mut(CELL_WORDS);
+            let keys = &e.key[..e.len];
+            let mut quads = keys.chunks_exact(CELL_MAPS);
+            for q in &mut quads {
+                for (m, &c) in [&mut *m0, &mut *m1, &mut *m2, &mut *m3].into_iter().zip(q) {
+                    m[(c >> 5) as usize & (CELL_WORDS - 1)] |= 1 << (c & 31);
+                }
+            }
+            for &c in quads.remainder() {
+                m0[(c >> 5) as usize & (CELL_WORDS - 1)] |= 1 << (c & 31);
+            }
+            // Merged into the first, which the rest reads.
+            for (i, w) in m0.iter_mut().enumerate() {
+                *w |= m1[i] | m2[i] | m3[i];
+            }
+        }
+        // The y and z that hold cells at all.
         let (mut ys, mut zs) = (0u64, 0u64);
-        for &c in &e.key[..e.len] {
-            let (x, y, z) = (c & 31, (c >> 5) & 31, (c >> 10) & 31);
-            self.cells[(y + 32 * z) as usize] |= 1 << x;
-            ys |= 1 << y;
-            zs |= 1 << z;
+        let mut col = [0u32; 32];
+        for (z, plane) in self.cells[..CELL_WORDS].chunks_exact(32).enumerate() {
+            let mut any = 0;
+            for (c, &w) in col.iter_mut().zip(plane) {
+                *c |= w;
+                any |= w;
+            }
+            zs |= ((any != 0) as u64) << z;
+        }
+        for (y, &c) in col.iter().enumerate() {
+            ys |= ((c != 0) as u64) << y;
         }
         // Grid rows a cell touches: its own y and z and the next ones.
         let (ys, zs) = (ys | ys << 1, zs | zs << 1);
