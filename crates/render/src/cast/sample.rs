@@ -57,10 +57,12 @@ pub(crate) fn gather_u16<S: Simd>(s: S, t: &[u16], o: usize, i: S::I, m: S::M) -
 /// - `offsets[a]` is the window's table of axis `a` (`ox`, `oy`, `oz`) as `u32`, indexed by local `l + 1`.
 /// - `rows_fit` holds only if every four-voxel row read of [`cell_corner_gradients`] lies in the storage.
 /// - `pairs_fit` holds only if every pair read of [`gradients`]' interior path lies in the storage.
+/// - `window_pairs_fit` holds only if a pair read starting at any voxel of the window lies in the storage.
 pub(crate) struct WindowTables {
     pub offsets: [[u32; WINDOW_EDGE]; 3],
     pub rows_fit: bool,
     pub pairs_fit: bool,
+    pub window_pairs_fit: bool,
 }
 
 /// The tables of window `w` into a storage of `len` voxels.
@@ -70,18 +72,19 @@ pub(crate) fn window_tables(w: &BrickWindow, len: usize) -> WindowTables {
     // and reach at most local 33 on every axis plus three (the tables grow with the local coordinate): only
     // the storage's first and last bricks can have reads that leave it.
     let first = o + w.ox[1] as i64 - 1 + w.oy[0] as i64 + w.oz[0] as i64;
-    let reach = o
-        + [w.ox, w.oy, w.oz]
-            .map(|t| t[WINDOW_EDGE - 1] as i64)
-            .iter()
-            .sum::<i64>()
-        + 3;
+    let last = o + [w.ox, w.oy, w.oz]
+        .map(|t| t[WINDOW_EDGE - 1] as i64)
+        .iter()
+        .sum::<i64>();
+    let reach = last + 3;
     WindowTables {
         offsets: [w.ox, w.oy, w.oz].map(|t| t.map(|v| v as u32)),
         rows_fit: first >= 0 && reach < len as i64,
         // The interior pair reads end one voxel past their stencil's last (the brick's last voxel at most, so
         // the next brick's first): inside the storage unless this is its last brick.
         pairs_fit: w.origin + brickcast_volume::BRICK_VOXELS < len,
+        // The window's farthest voxel is its last on every axis.
+        window_pairs_fit: last + 1 < len as i64,
     }
 }
 
@@ -338,33 +341,46 @@ pub(crate) fn gradients<S: Simd>(
         return combine27(s, &n, filter);
     }
     // Some stencil reaches a neighbour brick: offsets per axis from the window's tables (local g + d − 1 is
-    // table index g + d).
+    // table index g + d). A register lookup in the table's 32 entries from d serves g ≤ 31; g = 32 (the next
+    // brick's first voxel) takes entry 32 + d.
     let mut off = [[s.i_splat(0); 3]; 3];
+    let last = s.i_splat(EDGE_POINT);
     for a in 0..3 {
+        let at_last = s.i_eq(g[a], last);
         for d in 0..3 {
-            off[a][d] = s.gather_u32(&tables.offsets[a], g[a] + s.i_splat(d as i32), m);
+            let t = &tables.offsets[a];
+            off[a][d] = s.i_select(
+                at_last,
+                s.i_splat(t[EDGE_POINT as usize + d] as i32),
+                s.table32(window32(t, d), g[a]),
+            );
         }
     }
+    // Pair reads (the low half kept) where none can reach past the storage's last voxel.
+    let fits = tables.window_pairs_fit;
     if filter == GradientFilter::Central {
         let half = s.f_splat(0.5);
-        let xm = read_at(s, data, o, &off, 0, 1, 1, m);
-        let xp = read_at(s, data, o, &off, 2, 1, 1, m);
-        let ym = read_at(s, data, o, &off, 1, 0, 1, m);
-        let yp = read_at(s, data, o, &off, 1, 2, 1, m);
-        let zm = read_at(s, data, o, &off, 1, 1, 0, m);
-        let zp = read_at(s, data, o, &off, 1, 1, 2, m);
+        let xm = read_at(s, data, o, fits, &off, 0, 1, 1, m);
+        let xp = read_at(s, data, o, fits, &off, 2, 1, 1, m);
+        let ym = read_at(s, data, o, fits, &off, 1, 0, 1, m);
+        let yp = read_at(s, data, o, fits, &off, 1, 2, 1, m);
+        let zm = read_at(s, data, o, fits, &off, 1, 1, 0, m);
+        let zp = read_at(s, data, o, fits, &off, 1, 1, 2, m);
         return [(xp - xm) * half, (yp - ym) * half, (zp - zm) * half];
     }
     let mut n = [zero; 27];
     for z in 0..3 {
         for y in 0..3 {
             for x in 0..3 {
-                n[z * 9 + y * 3 + x] = read_at(s, data, o, &off, x, y, z, m);
+                n[z * 9 + y * 3 + x] = read_at(s, data, o, fits, &off, x, y, z, m);
             }
         }
     }
     combine27(s, &n, filter)
 }
+
+/// The brick-local coordinate of a brick's last grid point (the next brick's first voxel).
+const EDGE_POINT: i32 = 32;
 
 /// The 32 entries of a window table from index `d` (at most `WINDOW_EDGE − 32`).
 #[inline(always)]
@@ -564,20 +580,29 @@ pub(crate) fn row_fits(len: usize, row: &[[usize; 3]; 3], x0: usize, lanes: usiz
     row.iter().flatten().all(|&r| r + x0 + 1 + lanes <= len)
 }
 
-/// The voxel at table offsets `(x, y, z)` of `off` (per axis, the offsets of local g − 1, g, g + 1), as a float.
+/// The voxel at table offsets `(x, y, z)` of `off` (per axis, the offsets of local g − 1, g, g + 1), as a float;
+/// `fits` when a pair read from any voxel of the window stays in the storage (`window_pairs_fit` of
+/// [`WindowTables`]): then a pair read keeps its low half.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn read_at<S: Simd>(
     s: S,
     data: &[u16],
     o: usize,
+    fits: bool,
     off: &[[S::I; 3]; 3],
     x: usize,
     y: usize,
     z: usize,
     m: S::M,
 ) -> S::F {
-    s.i_to_f(gather_u16(s, data, o, off[0][x] + off[1][y] + off[2][z], m))
+    let at = off[0][x] + off[1][y] + off[2][z];
+    let v = if fits {
+        split(s, s.gather_u16x2(data, o, at, m)).0
+    } else {
+        gather_u16(s, data, o, at, m)
+    };
+    s.i_to_f(v)
 }
 
 /// Shading constants as lanes.
