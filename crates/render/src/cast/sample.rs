@@ -369,6 +369,29 @@ pub(crate) fn gradients<S: Simd>(
         return [(xp - xm) * half, (yp - ym) * half, (zp - zm) * half];
     }
     let mut n = [zero; 27];
+    // Per lane, whether voxels x and x + 1 are neighbours in storage (else x − 1 and x are, unless the
+    // volume's end folds the three onto fewer voxels).
+    let one = s.i_splat(1);
+    let c12 = s.i_eq(off[0][2], off[0][1] + one);
+    let c01 = s.i_eq(off[0][1], off[0][0] + one);
+    if fits && s.m_bits(m & !(c01 | c12)) == 0 {
+        // Each stencil row's three voxels in two reads: a pair for the two neighbours in storage, and the
+        // third on its own.
+        let pair = s.i_select(c12, off[0][1], off[0][0]);
+        let third = s.i_select(c12, off[0][0], off[0][2]);
+        for z in 0..3 {
+            for y in 0..3 {
+                let row = off[1][y] + off[2][z];
+                let (a, b) = split(s, s.gather_u16x2(data, o, row + pair, m));
+                let c = split(s, s.gather_u16x2(data, o, row + third, m)).0;
+                let at = z * 9 + y * 3;
+                n[at] = s.i_to_f(s.i_select(c12, c, a));
+                n[at + 1] = s.i_to_f(s.i_select(c12, a, b));
+                n[at + 2] = s.i_to_f(s.i_select(c12, b, c));
+            }
+        }
+        return combine27(s, &n, filter);
+    }
     for z in 0..3 {
         for y in 0..3 {
             for x in 0..3 {
