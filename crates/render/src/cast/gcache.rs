@@ -22,8 +22,10 @@ use brickcast_volume::BrickWindow;
 
 /// Words of a map of a brick's cells, a bit per cell.
 const CELL_WORDS: usize = 32 * 32;
-/// Maps of cells a fill's samples are marked in, in turn (see [`GradCache::fill`]).
+/// Maps of cells a fill's samples are marked in, in turn (see [`GradCache::fill`]), when there are at least
+/// [`SPREAD_FROM`] samples.
 const CELL_MAPS: usize = 4;
+const SPREAD_FROM: usize = 1024;
 
 /// Grid points per axis: a brick's cells touch 33.
 pub(crate) const EDGE: usize = 33;
@@ -75,7 +77,8 @@ pub(crate) struct GradCache {
     /// Per row, the grid points computed in this pass.
     done: Vec<u64>,
     /// Cells the pending samples lie in: bit x of word `y + 32·z`, in [`CELL_MAPS`] maps of [`CELL_WORDS`]
-    /// words filled in turn, then merged into the first.
+    /// words filled in turn, then merged into the first (fewer samples than [`SPREAD_FROM`] use the first
+    /// alone). Zero between fills.
     cells: Vec<u32>,
     /// Points to compute (packed `x | y << 8 | z << 16`) and their cache indices, padded by a vector.
     todo: Vec<i32>,
@@ -116,14 +119,16 @@ impl GradCache {
         e: &Samples,
     ) -> Option<u64> {
         // The cells the samples lie in: one bit each; and which y and z they have at all.
-        // The cells the samples lie in: one bit each (word `y + 32·z` is the key's bits 5 ..= 14). Consecutive
-        // samples go to different maps: neighbouring rays' samples often lie in one row of cells, and setting
-        // bits of one word back to back would wait for each store in turn.
-        {
+        // The cells the samples lie in: one bit each (word `y + 32·z` is the key's bits 5 ..= 14); and the y
+        // and z that hold cells at all.
+        let keys = &e.key[..e.len];
+        let (mut ys, mut zs) = (0u64, 0u64);
+        let maps = if keys.len() >= SPREAD_FROM {
+            // Consecutive samples go to different maps: neighbouring rays' samples often lie in one row of
+            // cells, and setting bits of one word back to back would wait for each store in turn.
             let (maps, rest) = self.cells.split_at_mut(2 * CELL_WORDS);
             let (m0, m1) = maps.split_at_mut(CELL_WORDS);
             let (m2, m3) = rest.split_at_mut(CELL_WORDS);
-            let keys = &e.key[..e.len];
             let mut quads = keys.chunks_exact(CELL_MAPS);
             for q in &mut quads {
                 for (m, &c) in [&mut *m0, &mut *m1, &mut *m2, &mut *m3].into_iter().zip(q) {
@@ -133,25 +138,33 @@ impl GradCache {
             for &c in quads.remainder() {
                 m0[(c >> 5) as usize & (CELL_WORDS - 1)] |= 1 << (c & 31);
             }
-            // Merged into the first, which the rest reads.
+            // Merged into the first, which the rest reads; its rows and planes give y and z.
             for (i, w) in m0.iter_mut().enumerate() {
                 *w |= m1[i] | m2[i] | m3[i];
             }
-        }
-        // The y and z that hold cells at all.
-        let (mut ys, mut zs) = (0u64, 0u64);
-        let mut col = [0u32; 32];
-        for (z, plane) in self.cells[..CELL_WORDS].chunks_exact(32).enumerate() {
-            let mut any = 0;
-            for (c, &w) in col.iter_mut().zip(plane) {
-                *c |= w;
-                any |= w;
+            let mut col = [0u32; 32];
+            for (z, plane) in m0.chunks_exact(32).enumerate() {
+                let mut any = 0;
+                for (c, &w) in col.iter_mut().zip(plane) {
+                    *c |= w;
+                    any |= w;
+                }
+                zs |= ((any != 0) as u64) << z;
             }
-            zs |= ((any != 0) as u64) << z;
-        }
-        for (y, &c) in col.iter().enumerate() {
-            ys |= ((c != 0) as u64) << y;
-        }
+            for (y, &c) in col.iter().enumerate() {
+                ys |= ((c != 0) as u64) << y;
+            }
+            CELL_MAPS
+        } else {
+            // Few samples: one map (the others' clearing and merging would cost more than they save).
+            for &c in keys {
+                let (y, z) = ((c >> 5) & 31, (c >> 10) & 31);
+                self.cells[(c >> 5) as usize & (CELL_WORDS - 1)] |= 1 << (c & 31);
+                ys |= 1 << y;
+                zs |= 1 << z;
+            }
+            1
+        };
         // Grid rows a cell touches: its own y and z and the next ones.
         let (ys, zs) = (ys | ys << 1, zs | zs << 1);
         let lanes = S::LANES;
@@ -199,7 +212,7 @@ impl GradCache {
                 break;
             }
         }
-        self.cells.fill(0);
+        self.cells[..maps * CELL_WORDS].fill(0);
         // Sparse samples (a small image, a long step) need more grid points than they have corners: then each
         // sample's eight corner gradients are cheaper computed from its own 4³ voxels.
         if over_samples_cost(run_points, gathered, e.len) {
