@@ -118,7 +118,6 @@ impl GradCache {
         filter: GradientFilter,
         e: &Samples,
     ) -> Option<u64> {
-        // The cells the samples lie in: one bit each; and which y and z they have at all.
         // The cells the samples lie in: one bit each (word `y + 32·z` is the key's bits 5 ..= 14); and the y
         // and z that hold cells at all.
         let keys = &e.key[..e.len];
