@@ -17,6 +17,12 @@ use brickcast_accel::{ClassifyMode, OpacityTable};
 /// Samples ahead of the batch being classified whose corners are prefetched.
 const PREFETCH_AHEAD: usize = 64;
 
+/// Chunks of at least this many samples (after the CIC's drop) are classified without prefetching. So many
+/// samples in one brick touch its voxels' lines again and again, so the caches hold them after the first
+/// samples, and the prefetches only cost (at step 0.5 on the chest CT and sag-anon-mr-dicom, classify took
+/// 3–12% fewer cycles without them, 2026-12-24, Zen 5). Sparse chunks, as at step 5, need them.
+const PREFETCH_BELOW: usize = 1024;
+
 /// Lanes whose corner range `[mn, mx]` holds no visible value (the summed-table test of the paper, §5.1).
 #[inline(always)]
 fn range_invisible<S: Simd>(s: S, table: &OpacityTable, mn: S::F, mx: S::F, m: S::M) -> S::M {
@@ -96,6 +102,7 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
     let c_key = &mut *buf.key;
     let (c_fx, c_fy, c_fz) = (&mut *buf.fx, &mut *buf.fy, &mut *buf.fz);
     let (c_val, c_alpha) = (&mut *buf.val, &mut *buf.alpha);
+    let prefetch = len < PREFETCH_BELOW;
     let mut kept = 0;
     let mut i = 0;
     while i < len {
@@ -108,16 +115,15 @@ pub(crate) fn classify<S: Simd, const SKIP: u8>(
             s.f_load(&c_fy[i..]),
             s.f_load(&c_fz[i..]),
         ];
-        // The corners' cache lines of a batch further on (keys past the chunk's end are stale: a useless
-        // hint, never a wrong value): the cell's row in its slice and in the next. The rows y + 1, the next
-        // 64-byte lines, are left to the hardware, which brings the other line of a 128-byte pair with one
-        // (prefetching all four cost more in classify than it saved, 2026-12-22, Zen 3).
-        {
+        // The corners' cache lines of a batch further on, in a sparse chunk (keys past the chunk's end are
+        // stale: a useless hint, never a wrong value): the line of the cell's row in its slice. The other
+        // rows are left to the hardware, which brings the other line of a 128-byte pair (row y + 1) with one;
+        // prefetching the next slice's row too cost as much as it saved (2026-12-24, Zen 5), all four rows
+        // more (2026-12-22, Zen 3).
+        if prefetch {
             let ahead = key_cell(s, s.i_load(&c_key[(i + PREFETCH_AHEAD).min(len)..]));
             let rel = ahead[0] + s.i_shl::<5>(ahead[1]) + s.i_shl::<10>(ahead[2]);
-            for d in [0, 1024] {
-                s.prefetch_u16(data, bp.window.origin, rel + s.i_splat(d));
-            }
+            s.prefetch_u16(data, bp.window.origin, rel);
         }
         let v = sample::corners(s, data, &bp.window, &bp.tables, &l, act);
         let (vf, mn, mx) = sample::corner_floats(s, &v);
