@@ -1,5 +1,6 @@
 //! Bricked `u16` storage and its builder.
 
+use crate::memory::Voxels;
 use crate::{VolumeError, BRICK, BRICK_SHIFT, BRICK_VOXELS};
 use rayon::prelude::*;
 
@@ -12,7 +13,7 @@ use rayon::prelude::*;
 pub struct BrickedVolume {
     dims: [usize; 3],
     brick_counts: [usize; 3],
-    data: Vec<u16>,
+    data: Voxels,
     range: (u16, u16),
 }
 
@@ -82,7 +83,7 @@ impl BrickedVolume {
 pub struct BrickedVolumeBuilder {
     dims: [usize; 3],
     brick_counts: [usize; 3],
-    data: Vec<u16>,
+    data: Voxels,
 }
 
 /// Given to the fill callback: the slice index and a row-major `nx·ny` buffer to fill.
@@ -119,7 +120,12 @@ impl BrickedVolumeBuilder {
                 limit: limit_bytes,
             });
         }
-        let data = vec![0u16; (bytes / 2) as usize];
+        let data =
+            Voxels::zeroed((bytes / 2) as usize).map_err(|source| VolumeError::OutOfMemory {
+                dims: d64,
+                bytes,
+                source,
+            })?;
         Ok(Self {
             dims,
             brick_counts,

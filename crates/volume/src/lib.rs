@@ -16,6 +16,7 @@ mod addressing;
 mod bricked;
 mod encoding;
 mod geometry;
+mod memory;
 
 pub use access::{BrickAccess, BrickWindow, WINDOW_EDGE};
 pub use addressing::Addressing;
@@ -51,6 +52,16 @@ pub enum VolumeError {
         bytes: u64,
         /// The allocation limit in force, in bytes.
         limit: u64,
+    },
+    /// The OS refused the storage's memory.
+    #[error("cannot allocate {bytes} bytes of storage for a volume of {dims:?} voxels: {source}")]
+    OutOfMemory {
+        /// The dimensions asked for, in voxels.
+        dims: [u64; 3],
+        /// Bytes the bricked storage needs.
+        bytes: u64,
+        /// What the OS said.
+        source: std::io::Error,
     },
     /// Spacing must be finite and positive.
     #[error("invalid voxel spacing {spacing:?} mm: each must be finite and > 0")]
