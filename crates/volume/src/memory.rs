@@ -4,8 +4,10 @@
 //! The render core reads voxels of bricks all over the volume (a brick pass's samples, then the next brick's),
 //! so with 4 KiB pages most of its gathers need a page-table walk: the second-level TLB of the Zen 5 CPU
 //! measured holds 16 MiB of 4 KiB pages, against 151 MB for the chest CT. 2 MiB pages cover it with 76
-//! entries. On the chest CT, `ct-bone`, one thread, every stage took 6–8% fewer cycles with them (2026-12-24,
-//! Zen 5, Linux with transparent huge pages on request, `madvise`; images unchanged: the same bytes).
+//! entries. On the chest CT, `ct-bone` at step 5, one thread, the frames took 7–9% fewer stage cycles with
+//! them; at step 0.5, where a brick's many samples share its pages, the difference was within the noise
+//! (2026-12-24, Zen 5, Linux with transparent huge pages on request, `madvise`). The bytes are the same, so
+//! are the images. Sparsely written storage commits more: a written voxel commits its 2 MiB page.
 
 use std::ops::{Deref, DerefMut};
 
