@@ -14,17 +14,15 @@ use std::ops::{Deref, DerefMut};
 /// Zeroed voxel storage, `len` values (see the module docs).
 ///
 /// # Invariants
-/// `map.len()` is even (two bytes per value) and at least 2; the mapping is page-aligned, so its bytes are
-/// aligned for `u16`.
+/// `map.len()` is even (two bytes per value); the mapping is page-aligned, so its bytes are aligned for `u16`.
 pub(crate) struct Voxels {
     map: memmap2::MmapMut,
 }
 
 impl Voxels {
-    /// `len` zeroed values (`len ≥ 1`). The memory is only committed as it is written (as `calloc`'s).
+    /// `len` zeroed values. The memory is only committed as it is written (as `calloc`'s).
     pub fn zeroed(len: usize) -> std::io::Result<Self> {
         let bytes = len
-            .max(1)
             .checked_mul(2)
             .ok_or_else(|| std::io::Error::other("storage size overflows"))?;
         let map = memmap2::MmapMut::map_anon(bytes)?;
