@@ -241,8 +241,13 @@ impl GradCache {
             while x0 <= 30 {
                 let n = lanes.min(31 - x0);
                 let run = ((1u64 << n) - 1) << x0;
-                if runs & run != 0 && sample::row_fits(data.len(), &rows, x0, lanes) {
-                    let g = sample::gradients_row(s, data, &rows, x0, filter);
+                let voxels = if runs & run != 0 {
+                    sample::run_voxels(s, data, &rows, x0)
+                } else {
+                    None
+                };
+                if let Some(v) = voxels {
+                    let g = sample::gradients_row(s, &v, filter);
                     // Only the run's lanes, interleaved: the points after it may have been computed before.
                     let g = [s.f_lanes(g[0]), s.f_lanes(g[1]), s.f_lanes(g[2])];
                     let out = &mut self.g[3 * (at + x0)..][..3 * n];

@@ -549,58 +549,49 @@ pub(crate) fn cell_corner_gradients<S: Simd>(
     g
 }
 
-/// The run of voxels `(x0 + dx − 1 + lane, gy + dy − 1, gz + dz − 1)` as floats, `row` as in [`gradients_row`].
+/// The voxels [`gradients_row`] reads for the grid points `x0 .. x0 + LANES` (`x0 ≥ 1`): for `(dz, dy, dx)`
+/// at `9dz + 3dy + dx`, the run of voxels `(x0 + dx − 1 + lane, gy + dy − 1, gz + dz − 1)`, where `row[dz][dy]`
+/// is the storage index of voxel `(0, gy + dy − 1, gz + dz − 1)` (from the window's tables, so the rows may
+/// lie in neighbour bricks); `None` when a run would leave `data`.
 #[inline(always)]
-fn row_at<S: Simd>(
+pub(crate) fn run_voxels<S: Simd>(
     s: S,
     data: &[u16],
     row: &[[usize; 3]; 3],
     x0: usize,
-    dz: usize,
-    dy: usize,
-    dx: usize,
-) -> S::F {
-    s.i_to_f(s.load_u16(data, row[dz][dy] + x0 + dx - 1))
+) -> Option<[S::I; 27]> {
+    debug_assert!(x0 >= 1);
+    let mut starts = [0usize; 9];
+    for (i, st) in starts.iter_mut().enumerate() {
+        *st = row[i / 3][i % 3] + x0 - 1;
+    }
+    s.load_u16_rows(data, &starts)
 }
 
 /// Gradients at the grid points `(x0 + lane, gy, gz)` of a brick, for a run whose x stencils stay inside the
-/// brick (every lane's x in `1 ..= 30`), read with plain vector loads: each neighbour of the run is a run of
-/// consecutive voxels. `row[dz][dy]` is the storage index of voxel `(0, gy + dy − 1, gz + dz − 1)` (from the
-/// window's tables, so the rows may lie in neighbour bricks). Lanes past the run are not to be used.
-///
-/// # Panics
-/// When a load would leave `data` (the caller checks [`row_fits`]).
+/// brick (every lane's x in `1 ..= 30`), from its neighbours' runs of consecutive voxels `v`
+/// ([`run_voxels`]). Lanes past the run are not to be used.
 #[inline(always)]
-pub(crate) fn gradients_row<S: Simd>(
-    s: S,
-    data: &[u16],
-    row: &[[usize; 3]; 3],
-    x0: usize,
-    filter: GradientFilter,
-) -> [S::F; 3] {
+pub(crate) fn gradients_row<S: Simd>(s: S, v: &[S::I; 27], filter: GradientFilter) -> [S::F; 3] {
+    // A macro, not a closure: a closure would be compiled outside the backend's instruction set.
+    macro_rules! at {
+        ($dz:literal, $dy:literal, $dx:literal) => {
+            s.i_to_f(v[$dz * 9 + $dy * 3 + $dx])
+        };
+    }
     if filter == GradientFilter::Central {
         let half = s.f_splat(0.5);
         return [
-            (row_at(s, data, row, x0, 1, 1, 2) - row_at(s, data, row, x0, 1, 1, 0)) * half,
-            (row_at(s, data, row, x0, 1, 2, 1) - row_at(s, data, row, x0, 1, 0, 1)) * half,
-            (row_at(s, data, row, x0, 2, 1, 1) - row_at(s, data, row, x0, 0, 1, 1)) * half,
+            (at!(1, 1, 2) - at!(1, 1, 0)) * half,
+            (at!(1, 2, 1) - at!(1, 0, 1)) * half,
+            (at!(2, 1, 1) - at!(0, 1, 1)) * half,
         ];
     }
     let mut n = [s.f_splat(0.0); 27];
-    for dz in 0..3 {
-        for dy in 0..3 {
-            for dx in 0..3 {
-                n[dz * 9 + dy * 3 + dx] = row_at(s, data, row, x0, dz, dy, dx);
-            }
-        }
+    for (o, &x) in n.iter_mut().zip(v) {
+        *o = s.i_to_f(x);
     }
     combine27(s, &n, filter)
-}
-
-/// True when [`gradients_row`]'s loads for runs of `lanes` from `x0 ≥ 1` stay inside a slice of `len`.
-#[inline(always)]
-pub(crate) fn row_fits(len: usize, row: &[[usize; 3]; 3], x0: usize, lanes: usize) -> bool {
-    row.iter().flatten().all(|&r| r + x0 + 1 + lanes <= len)
 }
 
 /// The voxel at table offsets `(x, y, z)` of `off` (per axis, the offsets of local g − 1, g, g + 1), as a float;

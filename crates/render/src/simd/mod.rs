@@ -116,6 +116,14 @@ impl std::str::FromStr for Isa {
     }
 }
 
+/// True when every row of [`Simd::load_u16_rows`] (`rows[r] ..` for `width` values) lies inside a slice of
+/// `len`.
+#[inline(always)]
+pub(crate) fn rows_fit(len: usize, rows: &[usize; 9], width: usize) -> bool {
+    rows.iter()
+        .all(|&r| r.checked_add(width).is_some_and(|e| e <= len))
+}
+
 /// Lanes of `f32`, `i32` and masks, and the operations the render core needs on them.
 ///
 /// # Invariants
@@ -217,6 +225,10 @@ pub(crate) trait Simd: Copy + Send + Sync + 'static {
     fn i_compress_by(self, plan: Self::I, a: Self::I) -> Self::I;
     /// `t[at ..][..LANES]`, zero-extended: consecutive `u16` values.
     fn load_u16(self, t: &[u16], at: usize) -> Self::I;
+    /// A 3 × 3 × 3 stencil of runs: `out[3r + dx]` is [`Simd::load_u16`]`(t, rows[r] + dx)` for the nine rows
+    /// `r` and `dx` in `0 ..= 2`; `None` (nothing read) when a row's `LANES + 2` values would leave `t`. One
+    /// check per row instead of one per load.
+    fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[Self::I; 27]>;
     /// `t[i & 7]` per lane: a lookup in a table held in one register (one permute; [`Simd::table16`] takes
     /// three or four on AVX2).
     fn table8(self, t: &[i32; 8], i: Self::I) -> Self::I;

@@ -220,6 +220,19 @@ impl Simd for Scalar {
         W(t[at] as i32)
     }
     #[inline(always)]
+    fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[W; 27]> {
+        if !super::rows_fit(t.len(), rows, 3) {
+            return None;
+        }
+        let mut out = [W(0); 27];
+        for (r, &at) in rows.iter().enumerate() {
+            for dx in 0..3 {
+                out[3 * r + dx] = W(t[at + dx] as i32);
+            }
+        }
+        Some(out)
+    }
+    #[inline(always)]
     fn table8(self, t: &[i32; 8], i: W) -> W {
         W(t[(i.0 & 7) as usize])
     }

@@ -188,6 +188,73 @@ fn vector_backends_equal_the_scalar_one() {
     });
 }
 
+/// [`Simd::load_u16_rows`] of backend `s`: every run equals the scalar loads lane by lane, and a row whose
+/// `LANES + 2` values would pass the slice's end (or overflow) refuses the whole stencil.
+fn rows_equal_scalar_loads<S: Simd>(s: S) {
+    let n = S::LANES;
+    let t: Vec<u16> = (0..200u32)
+        .map(|i| (i.wrapping_mul(2654) % 65521) as u16)
+        .collect();
+    let mut r = rng(0x51ed_270b);
+    for _ in 0..200 {
+        let rows: [usize; 9] = std::array::from_fn(|_| (r() * (t.len() - n - 2) as f64) as usize);
+        let v = s.load_u16_rows(&t, &rows).expect("every row fits");
+        for (i, run) in v.iter().enumerate() {
+            let lanes = s.i_lanes(*run);
+            for (l, &got) in lanes.iter().take(n).enumerate() {
+                let want = Scalar.load_u16(&t, rows[i / 3] + i % 3 + l).0;
+                assert_eq!(
+                    got,
+                    want,
+                    "{}: row {} dx {} lane {l}",
+                    std::any::type_name::<S>(),
+                    i / 3,
+                    i % 3
+                );
+            }
+        }
+        // The last row's end one past the slice: refused.
+        let mut over = rows;
+        over[8] = t.len() - n - 1;
+        assert!(
+            s.load_u16_rows(&t, &over).is_none(),
+            "{}",
+            std::any::type_name::<S>()
+        );
+        over[8] = usize::MAX - 1;
+        assert!(
+            s.load_u16_rows(&t, &over).is_none(),
+            "{}",
+            std::any::type_name::<S>()
+        );
+    }
+    // Exactly at the end: accepted.
+    let rows = [t.len() - n - 2; 9];
+    assert!(
+        s.load_u16_rows(&t, &rows).is_some(),
+        "{}",
+        std::any::type_name::<S>()
+    );
+}
+
+#[test]
+fn load_u16_rows_equals_the_scalar_loads() {
+    rows_equal_scalar_loads(Scalar);
+    with_backends(|ok| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if ok(Isa::Avx2) {
+                rows_equal_scalar_loads(Avx2::detect().unwrap());
+            }
+            if ok(Isa::Avx512) {
+                rows_equal_scalar_loads(Avx512::detect().unwrap());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = ok;
+    });
+}
+
 #[test]
 fn scalar_gathers_clamp_into_the_slice() {
     let s = Scalar;

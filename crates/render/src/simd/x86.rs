@@ -430,6 +430,24 @@ impl Simd for Avx512 {
         I16(unsafe { _mm512_cvtepu16_epi32(_mm256_loadu_si256(t.as_ptr().add(at).cast())) })
     }
     #[inline(always)]
+    fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[I16; 27]> {
+        if !super::rows_fit(t.len(), rows, 18) {
+            return None;
+        }
+        // SAFETY: AVX-512F, no memory access.
+        let mut out = [I16(unsafe { _mm512_setzero_si512() }); 27];
+        for (r, &at) in rows.iter().enumerate() {
+            for dx in 0..3 {
+                // SAFETY: AVX-512F; `t[at + dx..][..16]` lies in `t[at..at + 18]`, in bounds (checked above);
+                // `loadu` needs no alignment.
+                out[3 * r + dx] = I16(unsafe {
+                    _mm512_cvtepu16_epi32(_mm256_loadu_si256(t.as_ptr().add(at + dx).cast()))
+                });
+            }
+        }
+        Some(out)
+    }
+    #[inline(always)]
     fn table8(self, t: &[i32; 8], i: I16) -> I16 {
         // The eight entries in both halves of the register, so that the permute's four index bits give
         // `t[i & 7]`.
@@ -867,6 +885,24 @@ impl Simd for Avx2 {
         assert!(at.checked_add(8).is_some_and(|e| e <= t.len()));
         // SAFETY: AVX2; `t[at..at + 8]` is in bounds (checked above), `loadu` needs no alignment.
         I8(unsafe { _mm256_cvtepu16_epi32(_mm_loadu_si128(t.as_ptr().add(at).cast())) })
+    }
+    #[inline(always)]
+    fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[I8; 27]> {
+        if !super::rows_fit(t.len(), rows, 10) {
+            return None;
+        }
+        // SAFETY: AVX, no memory access.
+        let mut out = [I8(unsafe { _mm256_setzero_si256() }); 27];
+        for (r, &at) in rows.iter().enumerate() {
+            for dx in 0..3 {
+                // SAFETY: AVX2; `t[at + dx..][..8]` lies in `t[at..at + 10]`, in bounds (checked above);
+                // `loadu` needs no alignment.
+                out[3 * r + dx] = I8(unsafe {
+                    _mm256_cvtepu16_epi32(_mm_loadu_si128(t.as_ptr().add(at + dx).cast()))
+                });
+            }
+        }
+        Some(out)
     }
     #[inline(always)]
     fn table8(self, t: &[i32; 8], i: I8) -> I8 {
