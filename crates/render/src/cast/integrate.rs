@@ -61,23 +61,46 @@ pub(crate) fn integrate(
         c.samples_visible += visible;
         return any;
     }
-    // The columns and the stopping transmittance taken out of the loop (stores into the rays would otherwise
-    // make the compiler load them again per sample).
-    let t_stop = k.t_stop();
     let len = buf.len.min(super::march::CHUNK);
-    let (keys, alpha) = (&buf.key[..len], &buf.alpha[..len]);
-    let (red, green, blue) = (&buf.r[..len], &buf.g[..len], &buf.b[..len]);
-    for e in 0..len {
-        let r = &mut rays[key_ray(keys[e])];
-        if r.opaque {
-            continue;
-        }
-        visible += 1;
-        let rgb = [red[e], green[e], blue[e]];
-        let opaque = composite_until(t_stop, &mut r.acc, &mut r.t, rgb, alpha[e]);
-        r.opaque = opaque;
-        any |= opaque;
-    }
+    let (visible, any) = front_to_back(
+        k.t_stop(),
+        rays,
+        &buf.key[..len],
+        &buf.alpha[..len],
+        [&buf.r[..len], &buf.g[..len], &buf.b[..len]],
+    );
     c.samples_visible += visible;
     any
+}
+
+/// Front-to-back compositing of the samples `keys` (opacity `alpha`, colour `rgb`) into their rays, until
+/// each is opaque enough to stop (transmittance at most `t_stop`); returns the samples composited and whether
+/// a ray became opaque.
+///
+/// The columns as zipped slices (no index checks but the ray's), the count of composited samples from those
+/// skipped (rare), and a ray's `opaque` stored only when it becomes set (a branch almost never taken): three
+/// instructions and a store per sample fewer than a loop over indices.
+#[inline(always)]
+fn front_to_back(
+    t_stop: f32,
+    rays: &mut [Ray],
+    keys: &[i32],
+    alpha: &[f32],
+    rgb: [&[f32]; 3],
+) -> (u64, bool) {
+    let [red, green, blue] = rgb;
+    let mut skipped = 0u64;
+    let mut any = false;
+    for ((((&key, &a), &r), &g), &b) in keys.iter().zip(alpha).zip(red).zip(green).zip(blue) {
+        let ray = &mut rays[key_ray(key)];
+        if ray.opaque {
+            skipped += 1;
+            continue;
+        }
+        if composite_until(t_stop, &mut ray.acc, &mut ray.t, [r, g, b], a) {
+            ray.opaque = true;
+            any = true;
+        }
+    }
+    (keys.len() as u64 - skipped, any)
 }
