@@ -171,21 +171,28 @@ fn compare<S: Simd>(s: S) {
     }
 }
 
+/// Runs the generic check `$check` with every vector backend the CPU has (the others reported as skipped).
+macro_rules! on_vector_backends {
+    ($check:ident) => {
+        with_backends(|ok| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if ok(Isa::Avx2) {
+                    $check(Avx2::detect().unwrap());
+                }
+                if ok(Isa::Avx512) {
+                    $check(Avx512::detect().unwrap());
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = ok;
+        })
+    };
+}
+
 #[test]
 fn vector_backends_equal_the_scalar_one() {
-    with_backends(|ok| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if ok(Isa::Avx2) {
-                compare(Avx2::detect().unwrap());
-            }
-            if ok(Isa::Avx512) {
-                compare(Avx512::detect().unwrap());
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = ok;
-    });
+    on_vector_backends!(compare);
 }
 
 /// [`Simd::load_u16_rows`] of backend `s`: every run equals the scalar loads lane by lane, and a row whose
@@ -240,19 +247,7 @@ fn rows_equal_scalar_loads<S: Simd>(s: S) {
 #[test]
 fn load_u16_rows_equals_the_scalar_loads() {
     rows_equal_scalar_loads(Scalar);
-    with_backends(|ok| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if ok(Isa::Avx2) {
-                rows_equal_scalar_loads(Avx2::detect().unwrap());
-            }
-            if ok(Isa::Avx512) {
-                rows_equal_scalar_loads(Avx512::detect().unwrap());
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = ok;
-    });
+    on_vector_backends!(rows_equal_scalar_loads);
 }
 
 #[test]
