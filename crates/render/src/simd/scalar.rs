@@ -221,13 +221,13 @@ impl Simd for Scalar {
     }
     #[inline(always)]
     fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[W; 27]> {
-        if !super::rows_fit(t.len(), rows, 3) {
+        if !super::rows_fit(t.len(), rows, Self::LANES + 2) {
             return None;
         }
         let mut out = [W(0); 27];
         for (r, &at) in rows.iter().enumerate() {
             for dx in 0..3 {
-                out[3 * r + dx] = W(t[at + dx] as i32);
+                out[3 * r + dx] = self.load_u16(t, at + dx);
             }
         }
         Some(out)

@@ -431,7 +431,7 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[I16; 27]> {
-        if !super::rows_fit(t.len(), rows, 18) {
+        if !super::rows_fit(t.len(), rows, Self::LANES + 2) {
             return None;
         }
         // SAFETY: AVX-512F, no memory access.
@@ -888,7 +888,7 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn load_u16_rows(self, t: &[u16], rows: &[usize; 9]) -> Option<[I8; 27]> {
-        if !super::rows_fit(t.len(), rows, 10) {
+        if !super::rows_fit(t.len(), rows, Self::LANES + 2) {
             return None;
         }
         // SAFETY: AVX, no memory access.
