@@ -108,51 +108,39 @@ impl Template {
     #[inline]
     pub fn place(&self, s: [f64; 3], width: usize, height: usize) -> (Rect, f32) {
         let r = Rect {
-            x0: (ceil(s[0] + self.u[0] - EPS_PIXELS).max(0.0)) as i32,
-            x1: (floor(s[0] + self.u[1] + EPS_PIXELS).min(width as f64 - 1.0)) as i32,
-            y0: (ceil(s[1] + self.v[0] - EPS_PIXELS).max(0.0)) as i32,
-            y1: (floor(s[1] + self.v[1] + EPS_PIXELS).min(height as f64 - 1.0)) as i32,
+            x0: ceil_from_zero(s[0] + self.u[0] - EPS_PIXELS),
+            x1: floor_below(s[0] + self.u[1] + EPS_PIXELS, width as f64 - 1.0),
+            y0: ceil_from_zero(s[1] + self.v[0] - EPS_PIXELS),
+            y1: floor_below(s[1] + self.v[1] + EPS_PIXELS, height as f64 - 1.0),
         };
         (r, (s[2] + self.depth - EPS_DEPTH) as f32)
     }
 }
 
-/// Magnitude below which [`floor`] and [`ceil`] round through an integer conversion (`2^52`: every `f64` this
-/// small converts to `i64` exactly after truncation).
-const ROUND_BY_INT: f64 = 4_503_599_627_370_496.0;
-
-/// `v.floor()`, inline: the baseline x86-64 target has no rounding instruction, and the library call cost a
-/// tenth of the projection.
+/// `v.ceil().max(0.0) as i32`, in integers: the baseline x86-64 target has no rounding instruction, and
+/// rounding through `f64` conversions and branches took a third of the node placement's time (2026-12-25,
+/// Zen 5).
 #[inline(always)]
-fn floor(v: f64) -> f64 {
-    if v.abs() < ROUND_BY_INT {
-        let t = v as i64 as f64;
-        // Truncation rounds negative values up: one less where it did.
-        if t > v {
-            t - 1.0
-        } else {
-            t
-        }
-    } else {
-        // Already integral, infinite or NaN.
-        v.floor()
-    }
+fn ceil_from_zero(v: f64) -> i32 {
+    // Clamped first (a NaN to -1, as `max` takes the number), so the conversion is exact and the rounding
+    // one comparison: truncation rounds positive values down, one more where it did.
+    let c = v.max(-1.0).min(i32::MAX as f64);
+    let t = c as i64;
+    (t + i64::from((t as f64) < c)).max(0) as i32
 }
 
-/// `v.ceil()`, inline (see [`floor`]).
+/// `v.floor().min(hi) as i32` for `hi` a whole number of `i32` range, in integers (see [`ceil_from_zero`]).
 #[inline(always)]
-fn ceil(v: f64) -> f64 {
-    if v.abs() < ROUND_BY_INT {
-        let t = v as i64 as f64;
-        if t < v {
-            t + 1.0
-        } else {
-            t
-        }
-    } else {
-        v.ceil()
-    }
+fn floor_below(v: f64, hi: f64) -> i32 {
+    // A NaN becomes `hi`, as `min` takes the number.
+    let c = v.min(hi).max(i32::MIN as f64);
+    let t = c as i64;
+    // Truncation rounds negative values up: one less where it did.
+    (t - i64::from((t as f64) > c)) as i32
 }
+
+/// Widest footprint, pixels, that [`ZBuffer::splat`] updates row by row as one fixed-width block.
+const SPLAT_LANES: usize = 8;
 
 /// Nearest possibly-visible depth per pixel; `f32::INFINITY` where no visible node projects.
 #[derive(Clone, Debug)]
@@ -176,6 +164,19 @@ impl ZBuffer {
     }
     fn splat(&mut self, r: Rect, d: f32) {
         if r.is_empty() {
+            return;
+        }
+        let (x0, n) = (r.x0 as usize, (r.x1 - r.x0 + 1) as usize);
+        if n <= SPLAT_LANES && x0 + SPLAT_LANES <= self.width {
+            // A narrow footprint (every level-2 node's at usual zooms): each row as one fixed-width block,
+            // the lanes past its end left as they are.
+            for y in r.y0..=r.y1 {
+                let at = y as usize * self.width + x0;
+                let block = &mut self.depth[at..at + SPLAT_LANES];
+                for (j, z) in block.iter_mut().enumerate() {
+                    *z = if j < n && d < *z { d } else { *z };
+                }
+            }
             return;
         }
         for y in r.y0..=r.y1 {
@@ -225,24 +226,30 @@ pub const NODE_EDGES: [f64; 4] = [16.0, 8.0, 4.0, BRICK as f64];
 /// The orthographic footprints: one template per box size, translated.
 ///
 /// # Invariants
-/// `offsets[l][n]` is the screen offset (the linear part of `proj` applied) of node `n` of level `l` from
-/// its brick's lowest corner.
+/// `offsets[LEVEL_FIRST[l] + n]` is the screen offset (the linear part of `proj` applied) of node `n` of level
+/// `l` from its brick's lowest corner.
 #[derive(Clone, Debug)]
 pub struct Templates {
     proj: Projection,
     t: [Template; 4],
-    offsets: [Vec<[f64; 3]>; 3],
+    offsets: Box<[[f64; 3]; NODES]>,
 }
+
+/// Octree nodes of a brick, levels 0, 1 and 2 (8, 64 and 512).
+const NODES: usize = 8 + 64 + 512;
+/// Index in [`Templates`]' offsets of each level's first node.
+const LEVEL_FIRST: [usize; 3] = [0, 8, 72];
 
 impl Templates {
     /// The templates of the parallel projection `proj`.
     pub fn new(proj: Projection) -> Self {
-        // Levels 0, 1, 2 have 8, 64, 512 nodes.
-        let offsets = std::array::from_fn(|level| {
-            (0..8usize.pow(level as u32 + 1))
-                .map(|n| proj.linear(node_origin(level, n).map(|v| v as f64)))
-                .collect()
-        });
+        let mut offsets = Box::new([[0.0; 3]; NODES]);
+        for level in 0..3 {
+            for n in 0..8usize.pow(level as u32 + 1) {
+                offsets[LEVEL_FIRST[level] + n] =
+                    proj.linear(node_origin(level, n).map(|v| v as f64));
+            }
+        }
         Self {
             proj,
             t: NODE_EDGES.map(|e| proj.template(e)),
@@ -273,7 +280,9 @@ impl Footprint for Templates {
         width: usize,
         height: usize,
     ) -> (Rect, f32) {
-        let d = self.offsets[level][n];
+        debug_assert!(level < 3 && n < 8usize.pow(level as u32 + 1));
+        // Masked to the level's node count, so that the index is in bounds by construction.
+        let d = self.offsets[LEVEL_FIRST[level % 3] + (n & ((8 << (3 * (level % 3))) - 1))];
         self.t[level].place([a[0] + d[0], a[1] + d[1], a[2] + d[2]], width, height)
     }
 }
@@ -321,13 +330,16 @@ pub fn project(
                             let (r, d) = fp.place_node(1, anchor, i1, w, h);
                             zbuf.splat(r, d);
                             stats.splats[1] += 1;
-                        } else if byte != 0 {
-                            for k in 0..8 {
-                                if byte >> k & 1 == 1 {
-                                    let (r, d) = fp.place_node(2, anchor, i1 * 8 + k, w, h);
-                                    zbuf.splat(r, d);
-                                    stats.splats[2] += 1;
-                                }
+                        } else {
+                            // The visible children only: a test per child would be a branch as hard to
+                            // predict as the data.
+                            let mut bits = byte;
+                            while bits != 0 {
+                                let k = bits.trailing_zeros() as usize;
+                                bits &= bits - 1;
+                                let (r, d) = fp.place_node(2, anchor, i1 * 8 + k, w, h);
+                                zbuf.splat(r, d);
+                                stats.splats[2] += 1;
                             }
                         }
                     }
@@ -391,10 +403,10 @@ mod tests {
         }
     }
 
-    /// The inline rounding equals the library's on every kind of value (equal as numbers: a zero's sign may
-    /// differ, which the pixel conversion after it does not see).
+    /// The integer rounding equals the library's rounding, clamping and saturating conversion on every kind of
+    /// value.
     #[test]
-    fn inline_floor_and_ceil_equal_std() {
+    fn integer_rounding_equals_std() {
         let mut values = vec![
             0.0,
             -0.0,
@@ -402,31 +414,44 @@ mod tests {
             -0.5,
             1.0 - f64::EPSILON,
             -1.0 + f64::EPSILON,
+            -1.0,
+            -1.5,
             2.5,
             -2.5,
+            510.999_999_999,
+            511.0,
+            511.000_000_001,
             1e9 + 0.25,
             -1e9 - 0.25,
-            ROUND_BY_INT - 0.5,
-            -ROUND_BY_INT + 0.5,
-            ROUND_BY_INT,
+            i32::MAX as f64 - 0.5,
+            i32::MAX as f64 + 0.5,
+            i32::MIN as f64 + 0.5,
+            i32::MIN as f64 - 0.5,
+            4_503_599_627_370_496.0,
             1e300,
             -1e300,
             f64::INFINITY,
             f64::NEG_INFINITY,
+            f64::NAN,
             f64::MIN_POSITIVE,
             -f64::MIN_POSITIVE,
         ];
         // A spread of fractions and magnitudes.
         let mut x = 0.123_456_789f64;
-        for i in 0..2000 {
+        for i in 0..4000 {
             x = (x * 7919.0 + 0.317).fract();
             values.push((x - 0.5) * 10f64.powi(i % 12));
         }
         for v in values {
-            assert_eq!(floor(v), v.floor(), "floor {v:e}");
-            assert_eq!(ceil(v), v.ceil(), "ceil {v:e}");
+            assert_eq!(ceil_from_zero(v), v.ceil().max(0.0) as i32, "ceil {v:e}");
+            for hi in [0.0, 511.0, 8191.0] {
+                assert_eq!(
+                    floor_below(v, hi),
+                    v.floor().min(hi) as i32,
+                    "floor {v:e} {hi}"
+                );
+            }
         }
-        assert!(floor(f64::NAN).is_nan() && ceil(f64::NAN).is_nan());
     }
 
     /// The parallel projection fills exactly the buffer of the serial one, on any number of threads.
