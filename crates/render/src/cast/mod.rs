@@ -35,6 +35,7 @@ use march::{CicView, Marched, Ray, Samples, SKIP_ALL, SKIP_BRICKS, SKIP_NONE, SK
 use rayon::prelude::*;
 use sample::WindowTables;
 use shade::{CellMemo, GC_BRICK, GC_CELL, GC_NONE};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The request's settings the ray caster reads.
 pub(crate) struct CastOptions {
@@ -200,7 +201,7 @@ pub(crate) fn render(
     let tile = opts.tile.max(1);
     let (w, h) = camera.size();
     let tiles_x = w.div_ceil(tile);
-    let tiles: Vec<usize> = (0..tiles_x * h.div_ceil(tile)).collect();
+    let tiles = costliest_first(&plan.bricks, tile, tiles_x, h.div_ceil(tile));
     let ctx = Ctx {
         k,
         camera,
@@ -218,11 +219,16 @@ pub(crate) fn render(
             GradientCache::Brick => GC_BRICK,
         },
     };
-    let results: Vec<(usize, Vec<[f32; 4]>, Counters)> = tiles
-        .par_iter()
-        .map_init(
-            || pool.lease(),
-            |lease, &t| {
+    // One worker per thread, each taking the next tile of the queue until it is empty: the costliest tiles go
+    // first, so that the last ones, which decide how long one thread waits for the other, are short.
+    let next = AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().clamp(1, tiles.len().max(1));
+    let results: Vec<Vec<TileOut>> = (0..workers)
+        .into_par_iter()
+        .map(|_| {
+            let mut lease = pool.lease();
+            let mut done = Vec::new();
+            while let Some(&t) = tiles.get(next.fetch_add(1, Ordering::Relaxed)) {
                 let sc = lease.s.as_mut().expect("leased");
                 let rect = Rect {
                     x0: ((t % tiles_x) * tile) as i32,
@@ -260,12 +266,13 @@ pub(crate) fn render(
                         })
                         .collect(),
                 };
-                (t, px, std::mem::take(&mut sc.counters))
-            },
-        )
+                done.push((t, px, std::mem::take(&mut sc.counters)));
+            }
+            done
+        })
         .collect();
     let mut out = vec![[0.0f32; 4]; w * h];
-    for (t, px, c) in results {
+    for (t, px, c) in results.into_iter().flatten() {
         counters.add(&c);
         let (x0, y0) = ((t % tiles_x) * tile, (t / tiles_x) * tile);
         let tw = tile.min(w - x0);
@@ -275,6 +282,40 @@ pub(crate) fn render(
         }
     }
     out
+}
+
+/// A rendered tile: its index, its pixels (row by row), its counters.
+type TileOut = (usize, Vec<[f32; 4]>, Counters);
+
+/// The `tiles_x × tiles_y` tiles of edge `tile`, costliest first: by the pixels of each tile that the frame's
+/// `bricks` (their rectangles) cover, summed over the bricks, which is the number of the tile's ray segments
+/// the march may take; ties in tile order.
+fn costliest_first(
+    bricks: &[(u32, Rect)],
+    tile: usize,
+    tiles_x: usize,
+    tiles_y: usize,
+) -> Vec<usize> {
+    let mut cost = vec![0u64; tiles_x * tiles_y];
+    let t = tile as i32;
+    for (_, r) in bricks {
+        if r.is_empty() {
+            continue;
+        }
+        // The tiles the rectangle overlaps (rectangles lie inside the image).
+        let (tx0, tx1) = ((r.x0 / t).max(0), (r.x1 / t).min(tiles_x as i32 - 1));
+        let (ty0, ty1) = ((r.y0 / t).max(0), (r.y1 / t).min(tiles_y as i32 - 1));
+        for ty in ty0..=ty1 {
+            let rows = (r.y1.min((ty + 1) * t - 1) - r.y0.max(ty * t) + 1).max(0) as u64;
+            for tx in tx0..=tx1 {
+                let cols = (r.x1.min((tx + 1) * t - 1) - r.x0.max(tx * t) + 1).max(0) as u64;
+                cost[ty as usize * tiles_x + tx as usize] += rows * cols;
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..cost.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(cost[i]));
+    order
 }
 
 /// True when every brick's window fits `i32` offsets (slices of up to about 8192 × 8192 voxels), which the
@@ -592,4 +633,29 @@ fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool
     c.stage_cycles[3] += t3 - t2;
     buf.len = 0;
     opaque
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Tiles are ordered by the brick pixels over them, most first and ties in tile order, and every tile is
+    /// in the order once.
+    #[test]
+    fn tiles_costliest_first() {
+        let r = |x0, x1, y0, y1| Rect { x0, x1, y0, y1 };
+        // A 3 × 2 grid of 10-pixel tiles (the last column 5 pixels wide: a 25 × 20 image).
+        let bricks = [
+            // 10 × 10 over tile 4 (x 10..19, y 10..19) alone.
+            (0, r(10, 19, 10, 19)),
+            // Across tiles 0 and 1: 6 × 3 in each.
+            (1, r(4, 15, 2, 4)),
+            // Empty: counts nothing.
+            (2, r(5, 4, 0, 9)),
+            // Tile 5 (x 20..24): 5 × 1 in it, 1 × 1 in tile 4.
+            (3, r(19, 24, 19, 19)),
+        ];
+        let order = costliest_first(&bricks, 10, 3, 2);
+        assert_eq!(order, vec![4, 0, 1, 5, 2, 3]);
+    }
 }
