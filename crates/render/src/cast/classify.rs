@@ -75,6 +75,24 @@ fn drop_marked<S: Simd>(s: S, bits: &[u32], buf: &mut Samples, c: &mut Counters)
     buf.len = kept;
 }
 
+/// [`classify`] as a job of its own ([`Simd::outline`]): the stage's code does not depend on the stages
+/// compiled around it.
+pub(crate) struct ClassifyJob<'a, 'k, 'p, const SKIP: u8> {
+    pub k: &'a Kernel<'k>,
+    pub table: &'a OpacityTable,
+    pub bp: &'a mut BrickPass<'p>,
+    pub buf: &'a mut Samples,
+    pub c: &'a mut Counters,
+}
+
+impl<const SKIP: u8> crate::simd::WithSimd for ClassifyJob<'_, '_, '_, SKIP> {
+    type Output = ();
+    #[inline(always)]
+    fn with<S: Simd>(self, s: S) {
+        classify::<S, SKIP>(s, self.k, self.table, self.bp, self.buf, self.c);
+    }
+}
+
 /// Classifies the `buf.len` candidates of `buf` and keeps the visible ones (opacity above zero) with their
 /// value and opacity.
 #[inline(always)]

@@ -505,6 +505,29 @@ fn refill<const SKIP: u8>(
     }
 }
 
+/// [`march_rays`] as a job of its own ([`Simd::outline`]): the stage's code does not depend on the stages
+/// compiled around it.
+pub(crate) struct MarchJob<'a, 'k, 'p, const SKIP: u8> {
+    pub k: &'a Kernel<'k>,
+    pub class: &'a brickcast_accel::Classification,
+    pub rays: &'a mut [Ray],
+    pub queue: &'a [i32],
+    pub st: &'a mut RayLanes,
+    pub bp: &'a mut BrickPass<'p>,
+    pub out: &'a mut Samples,
+    pub c: &'a mut Counters,
+}
+
+impl<const SKIP: u8> crate::simd::WithSimd for MarchJob<'_, '_, '_, SKIP> {
+    type Output = Marched;
+    #[inline(always)]
+    fn with<S: Simd>(self, s: S) -> Marched {
+        march_rays::<S, SKIP>(
+            s, self.k, self.class, self.rays, self.queue, self.st, self.bp, self.out, self.c,
+        )
+    }
+}
+
 /// Stage 1 with a ray per lane: the rays of `queue` (tile indices into `rays`) that may cross the brick of
 /// `bp`, each advanced one sample per step until it leaves the brick, ends, or the chunk fills up; a lane whose
 /// ray leaves takes the next ray of the queue. Appends the samples that may be visible to `out` (rays

@@ -556,19 +556,25 @@ fn render_tile<'a, S: Simd>(s: S, ctx: &'a Ctx<'a>, sc: &mut Scratch, rect: Rect
             let (class, buf, cc) = (plan.class, &mut sc.samples, &mut sc.counters);
             let (rays, queue, st) = (&mut sc.rays[..], &sc.queue[..], &mut sc.lanes);
             let t0 = crate::simd::cycles();
+            macro_rules! march {
+                ($skip:expr) => {
+                    s.outline(march::MarchJob::<{ $skip }> {
+                        k,
+                        class,
+                        rays,
+                        queue,
+                        st,
+                        bp: &mut bp,
+                        out: buf,
+                        c: cc,
+                    })
+                };
+            }
             let outcome = match ctx.skip {
-                SKIP_NONE => march::march_rays::<S, SKIP_NONE>(
-                    s, k, class, rays, queue, st, &mut bp, buf, cc,
-                ),
-                SKIP_BRICKS => march::march_rays::<S, SKIP_BRICKS>(
-                    s, k, class, rays, queue, st, &mut bp, buf, cc,
-                ),
-                SKIP_OCTREE => march::march_rays::<S, SKIP_OCTREE>(
-                    s, k, class, rays, queue, st, &mut bp, buf, cc,
-                ),
-                _ => {
-                    march::march_rays::<S, SKIP_ALL>(s, k, class, rays, queue, st, &mut bp, buf, cc)
-                }
+                SKIP_NONE => march!(SKIP_NONE),
+                SKIP_BRICKS => march!(SKIP_BRICKS),
+                SKIP_OCTREE => march!(SKIP_OCTREE),
+                _ => march!(SKIP_ALL),
             };
             cc.stage_cycles[0] += crate::simd::cycles() - t0;
             if outcome == Marched::Done {
@@ -613,17 +619,50 @@ fn chunk<S: Simd>(s: S, ctx: &Ctx, bp: &mut BrickPass, sc: &mut Scratch) -> bool
     c.chunks += 1;
     let t0 = crate::simd::cycles();
     match ctx.skip {
-        SKIP_ALL => classify::classify::<S, SKIP_ALL>(s, k, ctx.plan.visibility, bp, buf, c),
-        _ => classify::classify::<S, SKIP_NONE>(s, k, ctx.plan.visibility, bp, buf, c),
+        SKIP_ALL => s.outline(classify::ClassifyJob::<SKIP_ALL> {
+            k,
+            table: ctx.plan.visibility,
+            bp,
+            buf,
+            c,
+        }),
+        _ => s.outline(classify::ClassifyJob::<SKIP_NONE> {
+            k,
+            table: ctx.plan.visibility,
+            bp,
+            buf,
+            c,
+        }),
     }
     let t1 = crate::simd::cycles();
     let (cache, memo) = (&mut sc.cache, &mut sc.memo);
     // Projections need the value alone; an isosurface shades its one hit per ray itself.
     match ctx.gc {
         _ if k.proj.is_some() || k.iso.is_some() => {}
-        GC_NONE => shade::shade::<S, GC_NONE>(s, k, bp, buf, cache, memo, c),
-        GC_CELL => shade::shade::<S, GC_CELL>(s, k, bp, buf, cache, memo, c),
-        _ => shade::shade::<S, GC_BRICK>(s, k, bp, buf, cache, memo, c),
+        GC_NONE => s.outline(shade::ShadeJob::<GC_NONE> {
+            k,
+            bp,
+            buf,
+            cache,
+            memo,
+            c,
+        }),
+        GC_CELL => s.outline(shade::ShadeJob::<GC_CELL> {
+            k,
+            bp,
+            buf,
+            cache,
+            memo,
+            c,
+        }),
+        _ => s.outline(shade::ShadeJob::<GC_BRICK> {
+            k,
+            bp,
+            buf,
+            cache,
+            memo,
+            c,
+        }),
     }
     let t2 = crate::simd::cycles();
     let opaque = integrate::integrate(k, buf, &mut sc.rays, bp.base, c);

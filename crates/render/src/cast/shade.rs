@@ -43,6 +43,25 @@ impl CellMemo {
     }
 }
 
+/// [`shade`] as a job of its own ([`Simd::outline`]): the stage's code does not depend on the stages
+/// compiled around it.
+pub(crate) struct ShadeJob<'a, 'k, const GC: u8> {
+    pub k: &'a Kernel<'k>,
+    pub bp: &'a BrickPass<'k>,
+    pub buf: &'a mut Samples,
+    pub cache: &'a mut GradCache,
+    pub memo: &'a mut CellMemo,
+    pub c: &'a mut Counters,
+}
+
+impl<const GC: u8> crate::simd::WithSimd for ShadeJob<'_, '_, GC> {
+    type Output = ();
+    #[inline(always)]
+    fn with<S: Simd>(self, s: S) {
+        shade::<S, GC>(s, self.k, self.bp, self.buf, self.cache, self.memo, self.c);
+    }
+}
+
 /// Colours the `buf.len` visible samples of `buf` (into its `r`, `g`, `b`).
 #[inline(always)]
 pub(crate) fn shade<S: Simd, const GC: u8>(

@@ -138,6 +138,10 @@ pub(crate) fn rows_fit(len: usize, rows: &[usize; 9], width: usize) -> bool {
 pub(crate) trait Simd: Copy + Send + Sync + 'static {
     /// Lanes per vector.
     const LANES: usize;
+    /// Runs `w` with this backend in a function of its own, never inlined into the caller, compiled with the
+    /// backend's instruction set: a stage so run keeps its code and register allocation whatever the code
+    /// around it.
+    fn outline<W: WithSimd>(self, w: W) -> W::Output;
     /// `f32` lanes.
     type F: Copy
         + Add<Output = Self::F>

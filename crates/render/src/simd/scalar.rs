@@ -1,7 +1,7 @@
 //! The portable backend: one lane of plain Rust arithmetic. No `unsafe`: it is here so that the three backends
 //! sit side by side.
 
-use super::{Simd, MAX_LANES};
+use super::{Simd, WithSimd, MAX_LANES};
 use std::ops::{Add, BitAnd, BitOr, BitXor, Sub};
 
 /// The scalar backend (one lane), for every CPU.
@@ -54,8 +54,18 @@ fn clamped<T: Copy>(t: &[T], i: i32) -> T {
     t[(i as u32 as usize).min(t.len() - 1)]
 }
 
+/// [`Simd::outline`] of the scalar backend.
+#[inline(never)]
+fn outlined_scalar<W: WithSimd>(s: Scalar, w: W) -> W::Output {
+    w.with(s)
+}
+
 impl Simd for Scalar {
     const LANES: usize = 1;
+    #[inline(always)]
+    fn outline<W: WithSimd>(self, w: W) -> W::Output {
+        outlined_scalar(self, w)
+    }
     type F = f32;
     type I = W;
     type M = bool;

@@ -288,3 +288,53 @@ fn isa_names_parse_and_auto_resolves() {
     assert!(Isa::Auto.resolve().available());
     assert_ne!(Isa::Auto.resolve(), Isa::Auto);
 }
+
+/// A job of lanes: per lane, `x / (table[idx] + 1)` (a gather and a division, so that the backend's own
+/// instructions run).
+struct Quotients<'a> {
+    table: &'a [u32],
+    idx: &'a [i32; 16],
+    x: &'a [f32; 16],
+}
+
+impl WithSimd for Quotients<'_> {
+    type Output = [f32; 16];
+    #[inline(always)]
+    fn with<S: Simd>(self, s: S) -> [f32; 16] {
+        let mut out = [0f32; 16];
+        let mut i = 0;
+        while i < 16 {
+            let g = s.gather_u32(self.table, s.i_load(&self.idx[i..]), s.m_first(S::LANES));
+            let q = s.f_load(&self.x[i..]) / (s.i_to_f(g) + s.f_splat(1.0));
+            s.f_store(q, &mut out[i..]);
+            i += S::LANES;
+        }
+        out
+    }
+}
+
+/// [`Simd::outline`] of backend `s` (its never-inlined entry, an `unsafe` call on the vector backends) gives
+/// the lanes that the job run in place and on the scalar backend give.
+fn outline_equals_inline<S: Simd>(s: S) {
+    let table: Vec<u32> = (0..64u32).map(|i| i * 7 + 3).collect();
+    let mut r = rng(0x2545_f491_4f6c);
+    for _ in 0..200 {
+        let idx: [i32; 16] = std::array::from_fn(|_| (r() * 64.0) as i32);
+        let x: [f32; 16] = std::array::from_fn(|_| (r() * 100.0 - 50.0) as f32);
+        let job = || Quotients {
+            table: &table,
+            idx: &idx,
+            x: &x,
+        };
+        let want = job().with(Scalar).map(f32::to_bits);
+        let name = std::any::type_name::<S>();
+        assert_eq!(s.outline(job()).map(f32::to_bits), want, "{name} outlined");
+        assert_eq!(job().with(s).map(f32::to_bits), want, "{name} in place");
+    }
+}
+
+#[test]
+fn outline_equals_inline_on_every_backend() {
+    outline_equals_inline(Scalar);
+    on_vector_backends!(outline_equals_inline);
+}
