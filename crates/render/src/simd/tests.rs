@@ -313,8 +313,8 @@ impl WithSimd for Quotients<'_> {
     }
 }
 
-/// [`Simd::outline`] of backend `s` (its never-inlined entry, an `unsafe` call on the vector backends) gives
-/// the lanes that the job run in place and on the scalar backend give.
+/// [`Simd::outline`] of backend `s` (its never-inlined entry, reached by an `unsafe` call on the vector
+/// backends) gives the lanes that the job run in place and on the scalar backend give.
 fn outline_equals_inline<S: Simd>(s: S) {
     let table: Vec<u32> = (0..64u32).map(|i| i * 7 + 3).collect();
     let mut r = rng(0x2545_f491_4f6c);

@@ -141,25 +141,17 @@ impl Avx512 {
     }
 }
 
+// The entries are never inlined, so that a job started from inside another ([`Simd::outline`]) is compiled
+// as a function of its own.
+#[inline(never)]
 #[target_feature(enable = "avx2,bmi1,bmi2,popcnt")]
 fn with_avx2<W: WithSimd>(s: Avx2, w: W) -> W::Output {
     w.with(s)
 }
 
+#[inline(never)]
 #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,avx2,bmi1,bmi2,popcnt")]
 fn with_avx512<W: WithSimd>(s: Avx512, w: W) -> W::Output {
-    w.with(s)
-}
-
-#[inline(never)]
-#[target_feature(enable = "avx2,bmi1,bmi2,popcnt")]
-fn outlined_avx2<W: WithSimd>(s: Avx2, w: W) -> W::Output {
-    w.with(s)
-}
-
-#[inline(never)]
-#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,avx2,bmi1,bmi2,popcnt")]
-fn outlined_avx512<W: WithSimd>(s: Avx512, w: W) -> W::Output {
     w.with(s)
 }
 
@@ -258,9 +250,7 @@ impl Simd for Avx512 {
     const LANES: usize = 16;
     #[inline(always)]
     fn outline<W: WithSimd>(self, w: W) -> W::Output {
-        // SAFETY: the token exists only when the CPU has the AVX-512 subsets named in `outlined_avx512` and
-        // AVX2.
-        unsafe { outlined_avx512(self, w) }
+        run_avx512(self, w)
     }
     type F = F16;
     type I = I16;
@@ -721,8 +711,7 @@ impl Simd for Avx2 {
     const LANES: usize = 8;
     #[inline(always)]
     fn outline<W: WithSimd>(self, w: W) -> W::Output {
-        // SAFETY: the token exists only when the CPU has AVX2, BMI1, BMI2 and POPCNT.
-        unsafe { outlined_avx2(self, w) }
+        run_avx2(self, w)
     }
     type F = F8;
     type I = I8;
